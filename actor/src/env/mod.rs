@@ -1,0 +1,97 @@
+//! The environments behind one trait: the two UR3 tasks of the paper (rapier3d) and
+//! Pendulum, the classic continuous-control check for the learner.
+
+pub mod kinematics;
+pub mod pendulum;
+pub mod ur3;
+
+use common::{config::EnvConfig, Task};
+
+/// The most reward terms a task reports (Pick-and-Drag has six).
+pub const MAX_TERMS: usize = 6;
+
+/// Sizes and names that a learner or a replay buffer needs to know about an env.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EnvSpec {
+    pub task: Task,
+    pub state_dim: usize,
+    /// Size of the heuristic vector z = f(s) (0 if the task has none).
+    pub z_dim: usize,
+    pub action_dim: usize,
+    /// Names of the reward terms, in the order of [`Step::terms`].
+    pub term_names: &'static [&'static str],
+    pub max_steps: u32,
+}
+
+/// What the policy sees after a reset or a step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Observation {
+    pub state: Vec<f32>,
+    /// The heuristic information z = f(s), computed from simulator facts.
+    pub z: Vec<f32>,
+}
+
+/// How an episode stands after a step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Outcome {
+    Running,
+    /// The cube is inside the target sensor (terminal).
+    Success,
+    /// A failure condition of the task (terminal).
+    Failure(Failure),
+    /// The step limit was reached: a failed episode, but a truncation for bootstrapping.
+    TimeOut,
+}
+
+/// The failure conditions of the UR3 tasks (appendix D.1, E.1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Failure {
+    /// The cube fell under the table.
+    CubeFell,
+    /// Pick-and-Lift: the cube was moved without being grasped.
+    CubePushed,
+    /// Pick-and-Drag: the stick touched the table after a grasp while not grasped.
+    StickDropped,
+}
+
+impl Outcome {
+    /// Success or failure: the episode ends and the value is not bootstrapped.
+    pub fn is_terminal(self) -> bool {
+        matches!(self, Outcome::Success | Outcome::Failure(_))
+    }
+    /// The time limit: the episode ends but the value is bootstrapped.
+    pub fn is_truncated(self) -> bool {
+        self == Outcome::TimeOut
+    }
+    pub fn is_done(self) -> bool {
+        self != Outcome::Running
+    }
+}
+
+/// The result of one env step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Step {
+    pub obs: Observation,
+    /// The sum of `terms`.
+    pub reward: f32,
+    /// Each reward term, named by [`EnvSpec::term_names`]; unused entries are 0.
+    pub terms: [f32; MAX_TERMS],
+    pub outcome: Outcome,
+}
+
+/// An episodic continuous-control environment with actions in (-1, 1)^n.
+pub trait Env {
+    fn spec(&self) -> &EnvSpec;
+    /// Starts an episode whose initial state is determined by `seed` alone.
+    fn reset(&mut self, seed: u64) -> Observation;
+    /// Applies `action` (each entry clamped to [-1, 1]) for one control period.
+    fn step(&mut self, action: &[f32]) -> Step;
+}
+
+/// The env of `task` with the simulation settings of `cfg`.
+pub fn make(task: Task, cfg: &EnvConfig) -> Box<dyn Env> {
+    match task {
+        Task::Pendulum => Box::new(pendulum::Pendulum::new()),
+        Task::PickAndLift | Task::PickAndDrag => Box::new(ur3::Ur3Env::new(task, cfg.clone())),
+    }
+}

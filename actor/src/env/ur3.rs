@@ -1,0 +1,950 @@
+//! Pick-and-Lift and Pick-and-Drag: a UR3 with a two-finger gripper on a table, simulated
+//! with rapier3d (`../shared/spec/environments.md`, appendix C-E of the paper).
+//!
+//! The arm and the fingers are one rapier multibody (reduced coordinates; impulse joints
+//! sag under this chain, `rapier-notes.md`). Each arm joint follows the commanded velocity
+//! like a UR's `speedj`: the command is integrated into a reference angle every substep and
+//! a position-plus-velocity motor, torque-capped at the joint's max effort, tracks it. The
+//! fingers are force-limited prismatic joints coupled 1:1. Touch sensors on the finger
+//! pads and the target's detection sensor are rapier sensor colliders.
+//!
+//! Every choice the paper leaves open is a named constant below (marked R) or a field of
+//! [`EnvConfig`]. Z is up; the table top is z = 0; the robot base stands at the origin and
+//! works towards +x.
+
+use super::kinematics::{self as kin, JOINTS, TCP_OFFSET};
+use super::{Env, EnvSpec, Failure, Observation, Outcome, Step, MAX_TERMS};
+use common::{config::EnvConfig, Rng, Task};
+use ::nalgebra::Isometry3;
+use rapier3d::prelude::*;
+use std::f32::consts::PI;
+
+// ---- scene constants (R) ----
+/// Table: a fixed box whose top is z = 0; half extents and centre, m.
+pub const TABLE_HALF: [f32; 3] = [0.55, 0.75, 0.025];
+pub const TABLE_CENTER: [f32; 3] = [0.3, 0.0, -0.025];
+/// Friction of the table; combined with `Min`, so objects slide on it at this value.
+pub const TABLE_FRICTION: f32 = 0.4;
+/// Cube edge, m, and mass, kg (R: 5 cm, 0.1 kg).
+pub const CUBE_SIZE: f32 = 0.05;
+pub const CUBE_MASS: f32 = 0.1;
+/// Stick: 30 cm x 2 cm x 2 cm, 0.05 kg (R).
+pub const STICK_HALF: [f32; 3] = [0.15, 0.01, 0.01];
+pub const STICK_MASS: f32 = 0.05;
+/// Friction of the fingers, cube and stick (`rapier-notes.md`: 1.0 holds the grasp).
+pub const GRIP_FRICTION: f32 = 1.0;
+/// Radius of the target's detection sensor (a ball), m: the task succeeds when the cube
+/// touches it, i.e. the cube centre is within about 4 cm of the target point.
+pub const TARGET_RADIUS: f32 = 0.015;
+
+// ---- gripper geometry (R), in the flange frame (z6 out of the flange) ----
+/// Palm box half extents and centre on z6; its mass, kg.
+pub const PALM_HALF: [f32; 3] = [0.02, 0.05, 0.02];
+pub const PALM_Z: f32 = 0.02;
+pub const PALM_MASS: f32 = 0.3;
+/// Finger box half extents (x6 width, y6 thickness, z6 length) and mass per finger.
+pub const FINGER_HALF: [f32; 3] = [0.012, 0.008, 0.02];
+pub const FINGER_MASS: f32 = 0.05;
+/// Finger joint travel: half the gap between the pads, m (open = 9 cm gap).
+pub const FINGER_OPEN: f32 = 0.045;
+pub const FINGER_CLOSED: f32 = 0.002;
+/// The pad touch sensor reaches this far into the gap, m.
+pub const PAD_SENSOR_DEPTH: f32 = 0.002;
+
+// ---- control (R) ----
+/// Arm motor stiffness and damping (acceleration-based model), see the module docs.
+pub const ARM_STIFFNESS: f32 = 1.0e4;
+pub const ARM_DAMPING: f32 = 1.0e3;
+/// The integrated reference may lead the measured angle by at most this much (anti wind-up).
+pub const REFERENCE_BAND: f32 = 0.05;
+/// Finger position motor gains (acceleration-based); the force cap is `finger_force`.
+pub const FINGER_STIFFNESS: f32 = 2.0e3;
+pub const FINGER_DAMPING: f32 = 1.0e2;
+
+// ---- task rules (R) ----
+/// Pick-and-Lift fails by pushing when the cube moved this far (horizontally) from its
+/// start while neither pad touches it.
+pub const PUSH_LIMIT: f32 = 0.03;
+/// The cube has fallen under the table when its centre is this far below the top.
+pub const FALL_DEPTH: f32 = 0.05;
+/// The paper's T_max in r_success = T_max - step(t).
+pub const T_MAX: f32 = 100.0;
+/// Reset noise on each arm joint around [`kin::HOME`], rad.
+pub const HOME_NOISE: f64 = 0.05;
+
+/// Reset ranges (R), polar about the base axis: radius r, m, and azimuth phi, rad.
+pub mod ranges {
+    /// Pick-and-Lift cube: on the table in front of the robot, yaw in +-pi/4.
+    pub const LIFT_CUBE_R: (f64, f64) = (0.28, 0.40);
+    pub const LIFT_CUBE_PHI: (f64, f64) = (-0.4, 0.4);
+    pub const CUBE_YAW: (f64, f64) = (-0.785, 0.785);
+    /// Pick-and-Lift target: in the air, at least `LIFT_MIN_SEPARATION` from the cube.
+    pub const LIFT_TARGET_R: (f64, f64) = (0.25, 0.40);
+    pub const LIFT_TARGET_PHI: (f64, f64) = (-0.5, 0.5);
+    pub const LIFT_TARGET_Z: (f64, f64) = (0.10, 0.20);
+    pub const LIFT_MIN_SEPARATION: f64 = 0.10;
+    /// Pick-and-Drag cube: beyond the gripper's reach at table height (~0.45 m).
+    pub const DRAG_CUBE_R: (f64, f64) = (0.49, 0.52);
+    pub const DRAG_CUBE_PHI: (f64, f64) = (-0.3, 0.3);
+    pub const DRAG_CUBE_YAW: (f64, f64) = (-0.2, 0.2);
+    /// Pick-and-Drag target: on the table at the cube's radius, this far round the base
+    /// (either side), so the cube must be swept there with the stick.
+    pub const DRAG_TARGET_DPHI: (f64, f64) = (0.30, 0.40);
+    /// Pick-and-Drag stick: lying roughly radially, on the far side from the target.
+    pub const DRAG_STICK_R: (f64, f64) = (0.28, 0.34);
+    pub const DRAG_STICK_DPHI: (f64, f64) = (0.45, 0.60);
+    pub const DRAG_STICK_YAW: (f64, f64) = (-0.25, 0.25);
+}
+
+/// Offsets into the state vector (appendix C.1.1): robot 29, cube 13, [stick 13,] target 13.
+/// Each object block is position 3, quaternion (x, y, z, w) 4, linear and angular velocity 3 + 3.
+pub mod state {
+    pub const JOINT_POS: usize = 0;
+    pub const JOINT_VEL: usize = 6;
+    pub const EE_POS: usize = 12;
+    pub const EE_QUAT: usize = 15;
+    pub const EE_LINVEL: usize = 19;
+    pub const EE_ANGVEL: usize = 22;
+    pub const FINGER_POS: usize = 25;
+    pub const FINGER_VEL: usize = 27;
+    pub const ROBOT: usize = 29;
+    pub const OBJECT: usize = 13;
+    pub const CUBE: usize = ROBOT;
+    /// Pick-and-Drag only.
+    pub const STICK: usize = ROBOT + OBJECT;
+    /// The target block is always the last one.
+    pub fn target(state_dim: usize) -> usize {
+        state_dim - OBJECT
+    }
+}
+
+/// Names of the reward terms, in order.
+pub const LIFT_TERMS: &[&str] = &["reaching", "fingers", "grasping", "moving", "success"];
+pub const DRAG_TERMS: &[&str] = &[
+    "reaching",
+    "fingers",
+    "grasping",
+    "moving_stick_cube",
+    "moving_cube_target",
+    "success",
+];
+
+// Collision groups: arm links, gripper (palm and fingers), objects, table, sensors.
+const G_ARM: Group = Group::GROUP_1;
+const G_GRIPPER: Group = Group::GROUP_2;
+const G_OBJECT: Group = Group::GROUP_3;
+const G_TABLE: Group = Group::GROUP_4;
+const G_SENSOR: Group = Group::GROUP_5;
+
+fn groups(member: Group, filter: Group) -> InteractionGroups {
+    InteractionGroups::new(member, filter, InteractionTestMode::And)
+}
+
+/// The randomized initial layout of an episode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Layout {
+    pub q0: [f64; 6],
+    /// Cube centre on the table and yaw.
+    pub cube: [f64; 3],
+    pub cube_yaw: f64,
+    /// Stick centre and yaw (Pick-and-Drag only).
+    pub stick: Option<([f64; 3], f64)>,
+    pub target: [f64; 3],
+}
+
+fn polar(r: f64, phi: f64, z: f64) -> [f64; 3] {
+    [r * phi.cos(), r * phi.sin(), z]
+}
+
+impl Layout {
+    /// Draws a layout for `task` from the documented [`ranges`].
+    pub fn sample(task: Task, rng: &mut Rng) -> Layout {
+        use ranges::*;
+        let mut q0 = kin::HOME;
+        for q in &mut q0 {
+            *q += rng.range(-HOME_NOISE, HOME_NOISE);
+        }
+        let half = CUBE_SIZE as f64 / 2.0;
+        match task {
+            Task::PickAndDrag => {
+                let r = rng.range(DRAG_CUBE_R.0, DRAG_CUBE_R.1);
+                let phi = rng.range(DRAG_CUBE_PHI.0, DRAG_CUBE_PHI.1);
+                let side = if rng.uniform() < 0.5 { -1.0 } else { 1.0 };
+                let dphi = rng.range(DRAG_TARGET_DPHI.0, DRAG_TARGET_DPHI.1);
+                let stick_r = rng.range(DRAG_STICK_R.0, DRAG_STICK_R.1);
+                let stick_phi = phi - side * rng.range(DRAG_STICK_DPHI.0, DRAG_STICK_DPHI.1);
+                let stick_yaw = stick_phi + rng.range(DRAG_STICK_YAW.0, DRAG_STICK_YAW.1);
+                Layout {
+                    q0,
+                    cube: polar(r, phi, half),
+                    cube_yaw: phi + rng.range(DRAG_CUBE_YAW.0, DRAG_CUBE_YAW.1),
+                    stick: Some((polar(stick_r, stick_phi, STICK_HALF[2] as f64), stick_yaw)),
+                    target: polar(r, phi + side * dphi, half),
+                }
+            }
+            _ => {
+                let cube = polar(
+                    rng.range(LIFT_CUBE_R.0, LIFT_CUBE_R.1),
+                    rng.range(LIFT_CUBE_PHI.0, LIFT_CUBE_PHI.1),
+                    half,
+                );
+                let cube_yaw = rng.range(CUBE_YAW.0, CUBE_YAW.1);
+                let target = loop {
+                    let t = polar(
+                        rng.range(LIFT_TARGET_R.0, LIFT_TARGET_R.1),
+                        rng.range(LIFT_TARGET_PHI.0, LIFT_TARGET_PHI.1),
+                        rng.range(LIFT_TARGET_Z.0, LIFT_TARGET_Z.1),
+                    );
+                    if (t[0] - cube[0]).hypot(t[1] - cube[1]) >= LIFT_MIN_SEPARATION {
+                        break t;
+                    }
+                };
+                Layout {
+                    q0,
+                    cube,
+                    cube_yaw,
+                    stick: None,
+                    target,
+                }
+            }
+        }
+    }
+}
+
+fn v3(p: [f64; 3]) -> Vector {
+    Vector::new(p[0] as f32, p[1] as f32, p[2] as f32)
+}
+
+fn pose_of(iso: &Isometry3<f64>) -> Pose {
+    let t = iso.translation.vector;
+    let q = iso.rotation.coords; // i, j, k, w
+    Pose::from_parts(
+        Vector::new(t.x as f32, t.y as f32, t.z as f32),
+        Rotation::from_xyzw(q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32).normalize(),
+    )
+}
+
+fn yaw_pose(p: [f64; 3], yaw: f64) -> Pose {
+    Pose::from_parts(v3(p), Rotation::from_rotation_z(yaw as f32))
+}
+
+/// Rotation taking a joint's free axis (X in rapier) onto the DH joint axis (z).
+fn x_to_z() -> Rotation {
+    Rotation::from_rotation_y(-PI / 2.0)
+}
+
+/// The simulated scene of one episode: rebuilt at every reset, so an episode depends on
+/// its seed alone.
+pub struct Scene {
+    pub world: PhysicsWorld,
+    /// The multibody's link id of each arm joint, then of the two fingers.
+    arm_links: [usize; 6],
+    finger_links: [usize; 2],
+    root_joint: MultibodyJointHandle,
+    pub link_bodies: [RigidBodyHandle; 7],
+    pub finger_bodies: [RigidBodyHandle; 2],
+    pub pad_sensors: [ColliderHandle; 2],
+    pub table: ColliderHandle,
+    pub cube: (RigidBodyHandle, ColliderHandle),
+    pub stick: Option<(RigidBodyHandle, ColliderHandle)>,
+    pub target: ColliderHandle,
+    pub target_pos: Vector,
+    reference: [f32; 6],
+}
+
+impl Scene {
+    pub fn build(cfg: &EnvConfig, layout: &Layout) -> Scene {
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::new(0.0, 0.0, -9.81);
+        let ip = &mut world.integration_parameters;
+        ip.dt = cfg.control_dt / cfg.substeps as f32;
+        ip.num_solver_iterations = cfg.solver_iterations as usize;
+        ip.friction_in_bias_pass = true;
+
+        // Table and target.
+        let table_body = world.insert_body(RigidBodyBuilder::fixed());
+        let table = world.insert_collider(
+            ColliderBuilder::cuboid(TABLE_HALF[0], TABLE_HALF[1], TABLE_HALF[2])
+                .translation(Vector::from_array(TABLE_CENTER))
+                .friction(TABLE_FRICTION)
+                .friction_combine_rule(CoefficientCombineRule::Min)
+                .collision_groups(groups(G_TABLE, G_ARM | G_GRIPPER | G_OBJECT)),
+            Some(table_body),
+        );
+        let target_pos = v3(layout.target);
+        let target = world.insert_collider(
+            ColliderBuilder::ball(TARGET_RADIUS)
+                .translation(target_pos)
+                .sensor(true)
+                .active_events(ActiveEvents::COLLISION_EVENTS)
+                .collision_groups(groups(G_SENSOR, G_OBJECT)),
+            Some(table_body),
+        );
+
+        // Objects.
+        let half = CUBE_SIZE / 2.0;
+        let cube = world.insert(
+            RigidBodyBuilder::dynamic()
+                .pose(yaw_pose(layout.cube, layout.cube_yaw))
+                .can_sleep(false),
+            ColliderBuilder::cuboid(half, half, half)
+                .mass(CUBE_MASS)
+                .friction(GRIP_FRICTION)
+                .collision_groups(groups(G_OBJECT, Group::ALL)),
+        );
+        let stick = layout.stick.map(|(p, yaw)| {
+            world.insert(
+                RigidBodyBuilder::dynamic().pose(yaw_pose(p, yaw)).can_sleep(false),
+                ColliderBuilder::cuboid(STICK_HALF[0], STICK_HALF[1], STICK_HALF[2])
+                    .mass(STICK_MASS)
+                    .friction(GRIP_FRICTION)
+                    .collision_groups(groups(G_OBJECT, Group::ALL)),
+            )
+        });
+
+        // Arm: a fixed base, then one body per DH link placed at its pose for q0.
+        let frames = kin::frames(&layout.q0);
+        let base = world.insert_body(RigidBodyBuilder::fixed().pose(pose_of(&frames[0])));
+        world.insert_collider(
+            ColliderBuilder::cylinder(0.05, kin::BASE_RADIUS as f32)
+                .rotation(Vector::new(PI / 2.0, 0.0, 0.0))
+                .translation(Vector::new(0.0, 0.0, 0.05))
+                .density(0.0)
+                .collision_groups(groups(G_ARM, G_OBJECT)),
+            Some(base),
+        );
+        let mut link_bodies = [base; 7];
+        let mut joint_handles = Vec::with_capacity(8);
+        for (i, data) in JOINTS.iter().enumerate() {
+            let fixed = kin::dh_fixed(i);
+            let prev_origin = fixed.inverse() * ::nalgebra::Point3::origin();
+            let seg = (fixed.translation.vector).norm() as f32;
+            let m = data.mass as f32;
+            let r = data.radius as f32;
+            let inertia = m * (seg * seg / 12.0 + r * r / 4.0);
+            let body = world.insert_body(
+                RigidBodyBuilder::dynamic()
+                    .pose(pose_of(&frames[i + 1]))
+                    .additional_mass_properties(MassProperties::new(
+                        v3(data.com),
+                        m,
+                        Vector::splat(inertia),
+                    ))
+                    .can_sleep(false),
+            );
+            // The shoulder's capsule starts at the table top: it must not collide with it.
+            let filter = if i == 0 { G_OBJECT } else { G_OBJECT | G_TABLE };
+            world.insert_collider(
+                ColliderBuilder::capsule_from_endpoints(
+                    Vector::ZERO,
+                    v3([prev_origin.x, prev_origin.y, prev_origin.z]),
+                    r,
+                )
+                .density(0.0)
+                .collision_groups(groups(G_ARM, filter)),
+                Some(body),
+            );
+            let frame2 = pose_of(&fixed.inverse()) * Pose::from_rotation(x_to_z());
+            let mut joint = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
+                .local_frame1(Pose::from_rotation(x_to_z()))
+                .local_frame2(frame2)
+                .contacts_enabled(false)
+                .motor_max_force(JointAxis::AngX, data.max_effort as f32)
+                .set_motor(JointAxis::AngX, 0.0, 0.0, ARM_STIFFNESS, ARM_DAMPING);
+            if let Some(limit) = data.limit {
+                joint = joint.limits(JointAxis::AngX, [-limit as f32, limit as f32]);
+            }
+            let h = world
+                .insert_multibody_joint(link_bodies[i], body, joint.build())
+                .expect("a chain link attaches to its parent");
+            joint_handles.push(h);
+            link_bodies[i + 1] = body;
+        }
+
+        // Gripper: the palm on the flange body, two fingers on prismatic joints along +-y6.
+        let flange = link_bodies[6];
+        world.insert_collider(
+            ColliderBuilder::cuboid(PALM_HALF[0], PALM_HALF[1], PALM_HALF[2])
+                .translation(Vector::new(0.0, 0.0, PALM_Z))
+                .mass(PALM_MASS)
+                .friction(GRIP_FRICTION)
+                .collision_groups(groups(G_GRIPPER, G_OBJECT | G_TABLE)),
+            Some(flange),
+        );
+        let mut finger_bodies = [flange; 2];
+        let mut pad_sensors = [table; 2];
+        let finger_pose0 = frames[6] * ::nalgebra::Translation3::new(0.0, 0.0, TCP_OFFSET);
+        for (k, side) in [1.0f32, -1.0].into_iter().enumerate() {
+            let axis_rot = Rotation::from_rotation_z(side * PI / 2.0); // X -> +-y6
+            let body = world.insert_body(
+                RigidBodyBuilder::dynamic()
+                    .pose(pose_of(&finger_pose0).prepend_translation(Vector::new(
+                        0.0,
+                        side * FINGER_OPEN,
+                        0.0,
+                    )))
+                    .can_sleep(false),
+            );
+            world.insert_collider(
+                ColliderBuilder::cuboid(FINGER_HALF[0], FINGER_HALF[1], FINGER_HALF[2])
+                    .translation(Vector::new(0.0, side * FINGER_HALF[1], 0.0))
+                    .mass(FINGER_MASS)
+                    .friction(GRIP_FRICTION)
+                    .collision_groups(groups(G_GRIPPER, G_OBJECT | G_TABLE)),
+                Some(body),
+            );
+            pad_sensors[k] = world.insert_collider(
+                ColliderBuilder::cuboid(
+                    FINGER_HALF[0] * 0.9,
+                    PAD_SENSOR_DEPTH,
+                    FINGER_HALF[2] * 0.9,
+                )
+                .sensor(true)
+                .density(0.0)
+                .active_events(ActiveEvents::COLLISION_EVENTS)
+                .collision_groups(groups(G_SENSOR, G_OBJECT)),
+                Some(body),
+            );
+            let joint = GenericJointBuilder::new(JointAxesMask::LOCKED_PRISMATIC_AXES)
+                .local_frame1(Pose::from_parts(
+                    Vector::new(0.0, 0.0, TCP_OFFSET as f32),
+                    axis_rot,
+                ))
+                .local_frame2(Pose::from_rotation(axis_rot))
+                .contacts_enabled(false)
+                .limits(JointAxis::LinX, [FINGER_CLOSED, FINGER_OPEN])
+                .motor_max_force(JointAxis::LinX, cfg.finger_force)
+                .set_motor(JointAxis::LinX, FINGER_OPEN, 0.0, FINGER_STIFFNESS, FINGER_DAMPING);
+            let h = world
+                .insert_multibody_joint(flange, body, joint.build())
+                .expect("a finger attaches to the flange");
+            joint_handles.push(h);
+            finger_bodies[k] = body;
+        }
+
+        let link_id = |world: &PhysicsWorld, h: MultibodyJointHandle| {
+            world.multibody_joints.get(h).expect("joint exists").1
+        };
+        let arm_links = std::array::from_fn(|i| link_id(&world, joint_handles[i]));
+        let finger_links = [
+            link_id(&world, joint_handles[6]),
+            link_id(&world, joint_handles[7]),
+        ];
+        // Couple the fingers 1:1 (uncoupled force-limited fingers grip off-centre).
+        let (mb, _) = world
+            .multibody_joints
+            .get_mut(joint_handles[6])
+            .expect("finger joint exists");
+        mb.add_dof_coupling(MultibodyDofCoupling {
+            link1: finger_links[0],
+            dof1: 0,
+            axis1: JointAxis::LinX as usize,
+            link2: finger_links[1],
+            dof2: 0,
+            axis2: JointAxis::LinX as usize,
+            coeff: 1.0,
+            offset: 0.0,
+        });
+        let mut scene = Scene {
+            world,
+            arm_links,
+            finger_links,
+            root_joint: joint_handles[0],
+            link_bodies,
+            finger_bodies,
+            pad_sensors,
+            table,
+            cube,
+            stick,
+            target,
+            target_pos,
+            reference: [0.0; 6],
+        };
+        scene.place_arm(&layout.q0);
+        scene
+    }
+
+    /// Sets the arm to `q` with open fingers, at rest. Rapier only takes joint positions
+    /// as displacements of an initialized multibody: one step with gravity off first.
+    fn place_arm(&mut self, q: &[f64; 6]) {
+        let gravity = self.world.gravity;
+        self.world.gravity = Vector::ZERO;
+        self.world.step();
+        self.world.gravity = gravity;
+        let (mb, _) = self
+            .world
+            .multibody_joints
+            .get_mut(self.root_joint)
+            .expect("arm exists");
+        let mut disp = vec![0.0f32; mb.ndofs()];
+        for (i, &link) in self.arm_links.iter().enumerate() {
+            let l = mb.link(link).expect("link");
+            disp[l.assembly_id()] = q[i] as f32 - l.joint.coords()[3];
+        }
+        for &link in &self.finger_links {
+            let l = mb.link(link).expect("link");
+            disp[l.assembly_id()] = FINGER_OPEN - l.joint.coords()[0];
+        }
+        mb.apply_displacements(&disp);
+        mb.generalized_velocity_mut().fill(0.0);
+        mb.forward_kinematics(&self.world.bodies, false);
+        mb.update_rigid_bodies(&mut self.world.bodies, false);
+        for i in 0..6 {
+            self.reference[i] = q[i] as f32;
+        }
+        self.set_arm_motors(&[0.0; 6]);
+    }
+
+    /// Arm joint angles and velocities, and finger joint positions and velocities.
+    pub fn joints(&self) -> ([f32; 6], [f32; 6], [f32; 2], [f32; 2]) {
+        let (mb, _) = self.world.multibody_joints.get(self.root_joint).expect("arm");
+        let mut q = [0.0; 6];
+        let mut qd = [0.0; 6];
+        for (i, &link) in self.arm_links.iter().enumerate() {
+            let l = mb.link(link).expect("link");
+            q[i] = l.joint.coords()[3];
+            qd[i] = mb.joint_velocity(l)[0];
+        }
+        let mut f = [0.0; 2];
+        let mut fd = [0.0; 2];
+        for (k, &link) in self.finger_links.iter().enumerate() {
+            let l = mb.link(link).expect("link");
+            f[k] = l.joint.coords()[0];
+            fd[k] = mb.joint_velocity(l)[0];
+        }
+        (q, qd, f, fd)
+    }
+
+    /// Integrates the commanded joint velocities into the references and drives the motors.
+    fn set_arm_motors(&mut self, velocity: &[f32; 6]) {
+        let (q, _, _, _) = self.joints();
+        let dt = self.world.integration_parameters.dt;
+        let (mb, _) = self
+            .world
+            .multibody_joints
+            .get_mut(self.root_joint)
+            .expect("arm");
+        for (i, &link) in self.arm_links.iter().enumerate() {
+            let mut r = (self.reference[i] + velocity[i] * dt)
+                .clamp(q[i] - REFERENCE_BAND, q[i] + REFERENCE_BAND);
+            if let Some(limit) = JOINTS[i].limit {
+                r = r.clamp(-limit as f32, limit as f32);
+            }
+            self.reference[i] = r;
+            let joint = &mut mb.link_mut(link).expect("link").joint.data;
+            joint.set_motor(JointAxis::AngX, r, velocity[i], ARM_STIFFNESS, ARM_DAMPING);
+        }
+    }
+
+    fn set_fingers(&mut self, close: bool) {
+        let target = if close { FINGER_CLOSED } else { FINGER_OPEN };
+        let (mb, _) = self
+            .world
+            .multibody_joints
+            .get_mut(self.root_joint)
+            .expect("arm");
+        for &link in &self.finger_links {
+            let joint = &mut mb.link_mut(link).expect("link").joint.data;
+            joint.set_motor(JointAxis::LinX, target, 0.0, FINGER_STIFFNESS, FINGER_DAMPING);
+        }
+    }
+
+    /// Advances one control period: joint velocity commands (rad/s) and the gripper.
+    pub fn advance(&mut self, velocity: &[f32; 6], close: bool, substeps: u32) {
+        self.set_fingers(close);
+        for _ in 0..substeps {
+            self.set_arm_motors(velocity);
+            self.world.step();
+        }
+    }
+
+    fn touches(&self, sensor: ColliderHandle, object: ColliderHandle) -> bool {
+        self.world
+            .narrow_phase
+            .intersection_pair(sensor, object)
+            .unwrap_or(false)
+    }
+
+    /// Whether each finger pad's touch sensor touches `object`.
+    pub fn pad_contacts(&self, object: ColliderHandle) -> [bool; 2] {
+        [
+            self.touches(self.pad_sensors[0], object),
+            self.touches(self.pad_sensors[1], object),
+        ]
+    }
+
+    /// Whether a collider is in contact with the table.
+    pub fn on_table(&self, object: ColliderHandle) -> bool {
+        self.world
+            .narrow_phase
+            .contact_pair(object, self.table)
+            .is_some_and(|p| p.has_any_active_contact())
+    }
+
+    /// The facts that rewards, heuristics and terminations are computed from.
+    pub fn facts(&self) -> Facts {
+        let b = &self.world.bodies;
+        let pads = [
+            b[self.finger_bodies[0]].translation(),
+            b[self.finger_bodies[1]].translation(),
+        ];
+        let flange = b[self.link_bodies[6]].rotation();
+        let cube_contacts = self.pad_contacts(self.cube.1);
+        let stick_contacts = self.stick.map(|s| self.pad_contacts(s.1));
+        Facts {
+            gripper: (pads[0] + pads[1]) * 0.5,
+            pads,
+            gripper_up: -(*flange * Vector::Z),
+            cube: b[self.cube.0].translation(),
+            stick: self.stick.map(|s| b[s.0].translation()),
+            target: self.target_pos,
+            cube_contacts,
+            stick_contacts: stick_contacts.unwrap_or([false; 2]),
+            cube_in_target: self.touches(self.target, self.cube.1),
+            stick_on_table: self.stick.is_some_and(|s| self.on_table(s.1)),
+        }
+    }
+}
+
+/// The simulator facts of one instant that the task rules are defined on.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Facts {
+    /// O_g: the grasp centre, midway between the finger pads.
+    pub gripper: Vector,
+    /// O_f: the centre of each finger pad.
+    pub pads: [Vector; 2],
+    /// g_v: the unit vector opposite the gripper's approach axis; +z when pointing down.
+    pub gripper_up: Vector,
+    pub cube: Vector,
+    pub stick: Option<Vector>,
+    pub target: Vector,
+    /// Touch sensor of each pad on the cube / on the stick.
+    pub cube_contacts: [bool; 2],
+    pub stick_contacts: [bool; 2],
+    /// The target's detection sensor reports the cube.
+    pub cube_in_target: bool,
+    pub stick_on_table: bool,
+}
+
+impl Facts {
+    fn object(&self, task: Task) -> (Vector, [bool; 2]) {
+        match task {
+            Task::PickAndDrag => (self.stick.unwrap_or(self.cube), self.stick_contacts),
+            _ => (self.cube, self.cube_contacts),
+        }
+    }
+}
+
+/// r_grasping(O): 1 when both pad sensors touch O (R: "grasping" = both pads in contact).
+pub fn grasping(contacts: [bool; 2]) -> f32 {
+    if contacts[0] && contacts[1] {
+        1.0
+    } else {
+        0.0
+    }
+}
+
+/// r_fingers(O) = -cos(psi), psi the angle between the vectors from O to the two pads.
+pub fn fingers(object: Vector, pads: [Vector; 2]) -> f32 {
+    let a = pads[0] - object;
+    let b = pads[1] - object;
+    let n = a.length() * b.length();
+    if n < 1e-12 {
+        return 0.0;
+    }
+    -(a.dot(b) / n).clamp(-1.0, 1.0)
+}
+
+/// f_gripper = cos(angle(g_v, z)).
+pub fn gripper_alignment(up: Vector) -> f32 {
+    up.normalize_or_zero().dot(Vector::Z)
+}
+
+/// The reward terms of `task` at step `t` (1-based, after the step), in the order of
+/// [`LIFT_TERMS`] / [`DRAG_TERMS`].
+pub fn reward_terms(task: Task, f: &Facts, t: u32) -> [f32; MAX_TERMS] {
+    let (object, contacts) = f.object(task);
+    let success = if f.cube_in_target {
+        T_MAX - t as f32
+    } else {
+        0.0
+    };
+    let mut r = [0.0; MAX_TERMS];
+    r[0] = -f.gripper.distance(object);
+    r[1] = fingers(object, f.pads);
+    r[2] = grasping(contacts);
+    match task {
+        Task::PickAndDrag => {
+            r[3] = -object.distance(f.cube);
+            r[4] = -f.cube.distance(f.target);
+            r[5] = success;
+        }
+        _ => {
+            r[3] = -f.cube.distance(f.target);
+            r[4] = success;
+        }
+    }
+    r
+}
+
+/// The heuristic information z = f(s) of `task` (appendix D.3 and E.3).
+pub fn heuristic(task: Task, f: &Facts) -> Vec<f32> {
+    let (object, contacts) = f.object(task);
+    match task {
+        Task::PickAndDrag => vec![
+            f.gripper.distance(object),
+            object.distance(f.cube),
+            f.cube.distance(f.target),
+            object.distance(f.target),
+            grasping(contacts),
+            fingers(object, f.pads),
+            gripper_alignment(f.gripper_up),
+        ],
+        _ => vec![
+            f.gripper.distance(f.cube),
+            f.cube.distance(f.target),
+            grasping(contacts),
+            fingers(f.cube, f.pads),
+            gripper_alignment(f.gripper_up),
+        ],
+    }
+}
+
+/// Episode bookkeeping that the failure rules need beyond one instant.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct History {
+    /// Where the cube started (for the pushing rule).
+    pub cube_start: Vector,
+    /// The stick has been held off the table (for the dropping rule).
+    pub stick_lifted: bool,
+}
+
+impl History {
+    /// Updates the history with the facts of a new instant.
+    pub fn observe(&mut self, f: &Facts) {
+        if grasping(f.stick_contacts) > 0.0 && !f.stick_on_table {
+            self.stick_lifted = true;
+        }
+    }
+}
+
+/// The outcome after step `t` of `max_steps`.
+pub fn outcome(task: Task, f: &Facts, h: &History, t: u32, max_steps: u32) -> Outcome {
+    if f.cube_in_target {
+        return Outcome::Success;
+    }
+    if f.cube.z < -FALL_DEPTH {
+        return Outcome::Failure(Failure::CubeFell);
+    }
+    match task {
+        Task::PickAndDrag => {
+            let untouched = !f.stick_contacts[0] && !f.stick_contacts[1];
+            if h.stick_lifted && untouched && f.stick_on_table {
+                return Outcome::Failure(Failure::StickDropped);
+            }
+        }
+        _ => {
+            let moved = (f.cube.truncate() - h.cube_start.truncate()).length();
+            let untouched = !f.cube_contacts[0] && !f.cube_contacts[1];
+            if moved > PUSH_LIMIT && untouched {
+                return Outcome::Failure(Failure::CubePushed);
+            }
+        }
+    }
+    if t >= max_steps {
+        Outcome::TimeOut
+    } else {
+        Outcome::Running
+    }
+}
+
+/// Pick-and-Lift or Pick-and-Drag behind the [`Env`] trait.
+pub struct Ur3Env {
+    spec: EnvSpec,
+    cfg: EnvConfig,
+    scene: Scene,
+    history: History,
+    t: u32,
+    layout: Layout,
+}
+
+impl Ur3Env {
+    pub fn new(task: Task, cfg: EnvConfig) -> Self {
+        let (state_dim, z_dim, term_names) = match task {
+            Task::PickAndDrag => (68, 7, DRAG_TERMS),
+            _ => (55, 5, LIFT_TERMS),
+        };
+        let spec = EnvSpec {
+            task,
+            state_dim,
+            z_dim,
+            action_dim: 7,
+            term_names,
+            max_steps: cfg.max_steps,
+        };
+        let layout = Layout::sample(task, &mut Rng::new(0));
+        let scene = Scene::build(&cfg, &layout);
+        Self {
+            spec,
+            cfg,
+            scene,
+            history: History::default(),
+            t: 0,
+            layout,
+        }
+    }
+
+    /// The simulated scene (for rendering, the expert and tests).
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// The layout the current episode started from.
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// Starts an episode from an explicit layout (for tests and constructed cases).
+    pub fn reset_to(&mut self, layout: Layout) -> Observation {
+        self.scene = Scene::build(&self.cfg, &layout);
+        self.layout = layout;
+        self.t = 0;
+        let f = self.scene.facts();
+        self.history = History {
+            cube_start: f.cube,
+            stick_lifted: false,
+        };
+        self.observe(&f)
+    }
+
+    /// The state vector in the documented layout (see `environments.md`): robot 29, cube
+    /// 13, [stick 13,] target 13. Quaternions are (x, y, z, w).
+    pub fn observe(&self, f: &Facts) -> Observation {
+        let s = &self.scene;
+        let b = &s.world.bodies;
+        let (q, qd, fq, fqd) = s.joints();
+        let mut state = Vec::with_capacity(self.spec.state_dim);
+        state.extend_from_slice(&q);
+        state.extend_from_slice(&qd);
+        let flange = &b[s.link_bodies[6]];
+        let tcp = flange.position().transform_point(Vector::new(0.0, 0.0, TCP_OFFSET as f32));
+        state.extend_from_slice(&tcp.to_array());
+        state.extend_from_slice(&flange.rotation().to_array());
+        state.extend_from_slice(&flange.velocity_at_point(tcp).to_array());
+        state.extend_from_slice(&flange.angvel().to_array());
+        state.extend_from_slice(&fq);
+        state.extend_from_slice(&fqd);
+        let mut body = |h: RigidBodyHandle| {
+            let rb = &b[h];
+            state.extend_from_slice(&rb.translation().to_array());
+            state.extend_from_slice(&rb.rotation().to_array());
+            state.extend_from_slice(&rb.linvel().to_array());
+            state.extend_from_slice(&rb.angvel().to_array());
+        };
+        body(s.cube.0);
+        if let Some(stick) = s.stick {
+            body(stick.0);
+        }
+        state.extend_from_slice(&s.target_pos.to_array());
+        state.extend_from_slice(&[0.0, 0.0, 0.0, 1.0]);
+        state.extend_from_slice(&[0.0; 6]);
+        debug_assert_eq!(state.len(), self.spec.state_dim);
+        Observation {
+            state,
+            z: heuristic(self.spec.task, f),
+        }
+    }
+}
+
+impl Env for Ur3Env {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: u64) -> Observation {
+        let layout = Layout::sample(self.spec.task, &mut Rng::new(seed));
+        self.reset_to(layout)
+    }
+
+    fn step(&mut self, action: &[f32]) -> Step {
+        let mut velocity = [0.0f32; 6];
+        for i in 0..6 {
+            velocity[i] = action[i].clamp(-1.0, 1.0) * JOINTS[i].max_speed as f32;
+        }
+        self.scene.advance(&velocity, action[6] > 0.0, self.cfg.substeps);
+        self.t += 1;
+        let f = self.scene.facts();
+        self.history.observe(&f);
+        let terms = reward_terms(self.spec.task, &f, self.t);
+        let outcome = outcome(self.spec.task, &f, &self.history, self.t, self.cfg.max_steps);
+        Step {
+            obs: self.observe(&f),
+            reward: terms.iter().sum(),
+            terms,
+            outcome,
+        }
+    }
+}
+
+#[cfg(test)]
+mod probe {
+    use super::*;
+    #[test]
+    fn probe_hold_and_fk() {
+        let cfg = EnvConfig::default();
+        let mut env = Ur3Env::new(Task::PickAndLift, cfg);
+        env.reset(3);
+        let q0 = env.layout().q0;
+        let s = env.scene();
+        let fl = s.world.bodies[s.link_bodies[6]].translation();
+        let fk = kin::frames(&q0)[6].translation.vector;
+        println!("flange sim {fl:?} fk {fk:?}");
+        let t0 = std::time::Instant::now();
+        for k in 0..40 {
+            let st = env.step(&[0.0; 7]);
+            if k % 10 == 0 || k == 39 {
+                let (q, qd, f, _) = env.scene().joints();
+                let dq: Vec<f32> = (0..6).map(|i| q[i] - q0[i] as f32).collect();
+                println!("k {k} dq {dq:?} qd {qd:?} fingers {f:?} r {:.3} z {:?} {:?}", st.reward, st.obs.z, st.outcome);
+            }
+        }
+        println!("40 steps in {:?}", t0.elapsed());
+        let mut a = [0.0f32; 7];
+        a[0] = 0.5;
+        a[6] = 1.0;
+        for _ in 0..10 {
+            env.step(&a);
+        }
+        let (q, qd, f, _) = env.scene().joints();
+        println!("after 0.5s at 90deg/s: dq0 {} qd0 {} fingers {f:?}", q[0] - q0[0] as f32, qd[0]);
+    }
+}
+#[cfg(test)]
+mod probe2 {
+    use super::*;
+    use crate::expert::*;
+    #[test]
+    fn probe_expert() {
+        for task in [Task::PickAndLift, Task::PickAndDrag] {
+            let mut env = Ur3Env::new(task, EnvConfig::default());
+            let t0 = std::time::Instant::now();
+            let r = evaluate(&mut env, 1, 20);
+            println!("{task:?} {:?} in {:?}", r, t0.elapsed());
+        }
+    }
+    #[test]
+    fn probe_trace() {
+        let task = if std::env::var("DRAG").is_ok() { Task::PickAndDrag } else { Task::PickAndLift };
+        let mut env = Ur3Env::new(task, EnvConfig::default());
+        let mut ex = Expert::new(task);
+        let mut obs = env.reset(episode_seed(1, 0));
+        for t in 0..100 {
+            let a = ex.act(&obs);
+            let st = env.step(&a);
+            let f = env.scene().facts();
+            println!("t {t} {:?} tcp {:?} cube {:?} tgt {:?} stick {:?} z {:?} r {:.2} {:?} fing {:?}", format!("{:?}", ex).split(',').nth(1), f.gripper, f.cube, f.target, f.stick, st.obs.z, st.reward, st.outcome, &st.obs.state[25..27]);
+            obs = st.obs;
+            if st.outcome.is_done() { break; }
+        }
+    }
+}

@@ -1,0 +1,358 @@
+//! A scripted expert for the UR3 tasks: a phase machine that chooses a grasp-centre pose
+//! and reaches it by damped-least-squares inverse kinematics on the arm's Jacobian.
+//!
+//! It reads only the observation (state s and heuristic z) and acts only through the
+//! env's 7-dim action (joint velocities scaled to the speed limits, gripper signal), so
+//! it proves that the tasks are solvable under our physics as a policy would face them.
+//!
+//! Pick-and-Lift: above the cube, down, close, carry the cube to the target.
+//! Pick-and-Drag: grasp the stick in its middle, lift it, lay it radially on the table
+//! beside the cube (which is beyond the gripper's reach), and sweep it round the base
+//! axis so that the stick's side pushes the cube onto the target.
+
+use crate::env::kinematics::{self as kin, JOINTS};
+use crate::env::ur3::{state, CUBE_SIZE, STICK_HALF};
+use crate::env::Observation;
+use common::Task;
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3, Vector6};
+use std::f64::consts::{FRAC_PI_2, PI};
+
+/// Position gain, 1/s: the share of the position error removed per second.
+const KP: f64 = 12.0;
+/// Orientation gain, 1/s.
+const KR: f64 = 10.0;
+/// Speed caps of the commanded grasp-centre motion.
+const V_MAX: f64 = 0.5;
+const W_MAX: f64 = 3.0;
+/// Damping of the least-squares inverse.
+const DLS_LAMBDA: f64 = 0.03;
+/// Approach height above a grasp point, m.
+const HOVER: f64 = 0.08;
+/// Grasp-centre height when grasping the 2 cm stick lying on the table (fingertips clear).
+const STICK_GRASP_Z: f64 = 0.024;
+/// Pick-and-Drag: radius of the stick's centre while sweeping, m.
+const SWEEP_RADIUS: f64 = 0.42;
+/// Pick-and-Drag: where the sweep starts, rad before the cube's azimuth.
+const SWEEP_LEAD: f64 = 0.22;
+/// Pick-and-Drag: sweep rate, rad per env step.
+const SWEEP_RATE: f64 = 0.03;
+/// Steps the gripper stays closed before moving, to let the grip settle.
+const CLOSE_STEPS: u32 = 3;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Phase {
+    Approach,
+    Descend,
+    Close,
+    Carry,
+    Lift,
+    Transfer,
+    Lower,
+    Sweep,
+}
+
+/// The expert's memory within one episode; make a new one (or [`Expert::reset`]) per episode.
+#[derive(Clone, Debug)]
+pub struct Expert {
+    task: Task,
+    phase: Phase,
+    steps_in_phase: u32,
+    /// Pick-and-Drag: the sweep's side (+1 counter-clockwise) and current azimuth.
+    side: f64,
+    sweep_phi: f64,
+    sweep_end: f64,
+}
+
+/// Reads the parts of the state vector the expert uses.
+struct View<'a> {
+    s: &'a [f32],
+}
+
+impl View<'_> {
+    fn vec(&self, at: usize) -> Vector3<f64> {
+        Vector3::new(self.s[at] as f64, self.s[at + 1] as f64, self.s[at + 2] as f64)
+    }
+    fn yaw(&self, at: usize) -> f64 {
+        let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            self.s[at + 3] as f64,
+            self.s[at] as f64,
+            self.s[at + 1] as f64,
+            self.s[at + 2] as f64,
+        ));
+        let x = q * Vector3::x();
+        x.y.atan2(x.x)
+    }
+    fn q(&self) -> [f64; 6] {
+        std::array::from_fn(|i| self.s[state::JOINT_POS + i] as f64)
+    }
+}
+
+/// The grasp-centre orientation pointing down with the finger axis (y6) at `yaw`.
+fn down_at(yaw: f64) -> UnitQuaternion<f64> {
+    // yaw 0: y6 = +x, z6 = -z, x6 = y6 x z6 = +y.
+    let r0 = Rotation3::from_matrix_unchecked(Matrix3::new(
+        0.0, 1.0, 0.0, //
+        1.0, 0.0, 0.0, //
+        0.0, 0.0, -1.0,
+    ));
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * UnitQuaternion::from_rotation_matrix(&r0)
+}
+
+/// Wraps into [-pi, pi).
+fn wrap(a: f64) -> f64 {
+    (a + PI).rem_euclid(2.0 * PI) - PI
+}
+
+/// Of the angles `base + k * period`, the one nearest `current`.
+fn nearest(base: f64, period: f64, current: f64) -> f64 {
+    let k = ((current - base) / period).round();
+    base + k * period
+}
+
+impl Expert {
+    pub fn new(task: Task) -> Self {
+        Self {
+            task,
+            phase: Phase::Approach,
+            steps_in_phase: 0,
+            side: 1.0,
+            sweep_phi: 0.0,
+            sweep_end: 0.0,
+        }
+    }
+
+    /// Forgets the last episode.
+    pub fn reset(&mut self) {
+        *self = Self::new(self.task);
+    }
+
+    fn enter(&mut self, phase: Phase) {
+        self.phase = phase;
+        self.steps_in_phase = 0;
+    }
+
+    /// The action for this observation.
+    pub fn act(&mut self, obs: &Observation) -> [f32; 7] {
+        self.steps_in_phase += 1;
+        match self.task {
+            Task::PickAndDrag => self.act_drag(obs),
+            _ => self.act_lift(obs),
+        }
+    }
+
+    fn act_lift(&mut self, obs: &Observation) -> [f32; 7] {
+        let v = View { s: &obs.state };
+        let q = v.q();
+        let tcp = kin::tcp_pose(&q);
+        let cube = v.vec(state::CUBE);
+        let target = v.vec(state::target(obs.state.len()));
+        let current_yaw = gripper_yaw(&tcp.rotation);
+        let grasped = obs.z[2] > 0.5;
+        let yaw = nearest(v.yaw(state::CUBE), FRAC_PI_2, current_yaw);
+        let hover = cube + Vector3::new(0.0, 0.0, HOVER);
+        match self.phase {
+            Phase::Approach => {
+                if (tcp.translation.vector - hover).norm() < 0.015 && (current_yaw - yaw).abs() < 0.1 {
+                    self.enter(Phase::Descend);
+                }
+                drive(&q, &hover, yaw, false)
+            }
+            Phase::Descend => {
+                if (tcp.translation.vector - cube).norm() < 0.006 {
+                    self.enter(Phase::Close);
+                }
+                drive(&q, &cube, yaw, false)
+            }
+            Phase::Close => {
+                if grasped && self.steps_in_phase >= CLOSE_STEPS {
+                    self.enter(Phase::Carry);
+                }
+                drive(&q, &cube, yaw, true)
+            }
+            _ => {
+                // Put the cube's centre (not the grasp centre) on the target.
+                let offset = cube - tcp.translation.vector;
+                let goal = target - offset;
+                drive(&q, &goal, current_yaw, true)
+            }
+        }
+    }
+
+    fn act_drag(&mut self, obs: &Observation) -> [f32; 7] {
+        let v = View { s: &obs.state };
+        let q = v.q();
+        let tcp = kin::tcp_pose(&q);
+        let p = tcp.translation.vector;
+        let cube = v.vec(state::CUBE);
+        let stick = v.vec(state::STICK);
+        let target = v.vec(state::target(obs.state.len()));
+        let current_yaw = gripper_yaw(&tcp.rotation);
+        let grasped = obs.z[4] > 0.5;
+        let stick_yaw = nearest(v.yaw(state::STICK) + FRAC_PI_2, PI, current_yaw);
+        let grasp_point = Vector3::new(stick.x, stick.y, STICK_GRASP_Z);
+        let hover = grasp_point + Vector3::new(0.0, 0.0, HOVER);
+        let cube_phi = cube.y.atan2(cube.x);
+        let target_phi = target.y.atan2(target.x);
+        // Where the stick's centre should be at azimuth phi and height z, and the grasp
+        // centre pose that puts it there (the stick hangs at a fixed offset in the grip).
+        let stick_goal = |phi: f64, z: f64| {
+            let centre = Vector3::new(SWEEP_RADIUS * phi.cos(), SWEEP_RADIUS * phi.sin(), z);
+            let yaw = nearest(phi + FRAC_PI_2, PI, current_yaw);
+            (centre - (stick - p), yaw)
+        };
+        let stick_z = STICK_HALF[2] as f64 + 0.015; // carried just above the table
+        match self.phase {
+            Phase::Approach => {
+                if (p - hover).norm() < 0.015 && (current_yaw - stick_yaw).abs() < 0.1 {
+                    self.enter(Phase::Descend);
+                }
+                drive(&q, &hover, stick_yaw, false)
+            }
+            Phase::Descend => {
+                if (p - grasp_point).norm() < 0.006 {
+                    self.enter(Phase::Close);
+                }
+                drive(&q, &grasp_point, stick_yaw, false)
+            }
+            Phase::Close => {
+                if grasped && self.steps_in_phase >= CLOSE_STEPS {
+                    self.side = wrap(target_phi - cube_phi).signum();
+                    self.sweep_phi = cube_phi - self.side * SWEEP_LEAD;
+                    // Stop when the cube (pushed by the stick's side) sits on the target.
+                    let reach = (CUBE_SIZE as f64 / 2.0 + STICK_HALF[1] as f64) / cube.xy().norm();
+                    self.sweep_end = target_phi - self.side * reach;
+                    self.enter(Phase::Lift);
+                }
+                drive(&q, &grasp_point, stick_yaw, true)
+            }
+            Phase::Lift => {
+                let up = Vector3::new(grasp_point.x, grasp_point.y, HOVER);
+                if (p - up).norm() < 0.02 {
+                    self.enter(Phase::Transfer);
+                }
+                drive(&q, &up, current_yaw, true)
+            }
+            Phase::Transfer => {
+                let (goal, yaw) = stick_goal(self.sweep_phi, HOVER);
+                if (p - goal).norm() < 0.015 && (current_yaw - yaw).abs() < 0.08 {
+                    self.enter(Phase::Lower);
+                }
+                drive(&q, &goal, yaw, true)
+            }
+            Phase::Lower => {
+                let (goal, yaw) = stick_goal(self.sweep_phi, stick_z);
+                if (p - goal).norm() < 0.008 {
+                    self.enter(Phase::Sweep);
+                }
+                drive(&q, &goal, yaw, true)
+            }
+            _ => {
+                if self.side * wrap(self.sweep_end - self.sweep_phi) > 0.0 {
+                    self.sweep_phi += self.side * SWEEP_RATE.min(wrap(self.sweep_end - self.sweep_phi).abs());
+                }
+                let (goal, yaw) = stick_goal(self.sweep_phi, stick_z);
+                drive(&q, &goal, yaw, true)
+            }
+        }
+    }
+}
+
+/// The yaw of the finger axis y6 in the world's xy-plane.
+fn gripper_yaw(r: &UnitQuaternion<f64>) -> f64 {
+    let y6 = r * Vector3::y();
+    y6.y.atan2(y6.x)
+}
+
+/// The action that moves the grasp centre towards `goal` with the fingers at `yaw`,
+/// pointing down: a proportional twist, capped, mapped to joint velocities by DLS.
+fn drive(q: &[f64; 6], goal: &Vector3<f64>, yaw: f64, close: bool) -> [f32; 7] {
+    let tcp = kin::tcp_pose(q);
+    let mut v = (goal - tcp.translation.vector) * KP;
+    if v.norm() > V_MAX {
+        v *= V_MAX / v.norm();
+    }
+    let mut w = (down_at(yaw) * tcp.rotation.inverse()).scaled_axis() * KR;
+    if w.norm() > W_MAX {
+        w *= W_MAX / w.norm();
+    }
+    let twist = Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z);
+    let dq = kin::dls_velocities(q, &twist, DLS_LAMBDA);
+    let mut action = [0.0f32; 7];
+    for i in 0..6 {
+        action[i] = (dq[i] / JOINTS[i].max_speed).clamp(-1.0, 1.0) as f32;
+    }
+    action[6] = if close { 1.0 } else { -1.0 };
+    action
+}
+
+/// Summary of expert episodes, as `actor expert --json` prints it.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ExpertReport {
+    pub task: &'static str,
+    pub episodes: u32,
+    pub success_rate: f64,
+    pub failure_rate: f64,
+    pub timeout_rate: f64,
+    pub mean_return: f64,
+    pub mean_length: f64,
+    /// Mean per-episode sum of each reward term, by name.
+    pub mean_terms: std::collections::BTreeMap<&'static str, f64>,
+    /// Seeds of the episodes that did not succeed.
+    pub failed_seeds: Vec<u64>,
+}
+
+/// Runs `episodes` expert episodes from the seeds derived from `seed`.
+pub fn evaluate(env: &mut dyn crate::env::Env, seed: u64, episodes: u32) -> ExpertReport {
+    let spec = env.spec().clone();
+    let mut expert = Expert::new(spec.task);
+    let (mut successes, mut failures, mut timeouts) = (0u32, 0u32, 0u32);
+    let (mut ret, mut len) = (0.0f64, 0.0f64);
+    let mut terms = vec![0.0f64; spec.term_names.len()];
+    let mut failed_seeds = Vec::new();
+    for e in 0..episodes {
+        let episode_seed = episode_seed(seed, e as u64);
+        let mut obs = env.reset(episode_seed);
+        expert.reset();
+        loop {
+            let step = env.step(&expert.act(&obs));
+            ret += step.reward as f64;
+            for (k, t) in terms.iter_mut().enumerate() {
+                *t += step.terms[k] as f64;
+            }
+            len += 1.0;
+            obs = step.obs;
+            match step.outcome {
+                crate::env::Outcome::Running => continue,
+                crate::env::Outcome::Success => successes += 1,
+                crate::env::Outcome::Failure(_) => failures += 1,
+                crate::env::Outcome::TimeOut => timeouts += 1,
+            }
+            if step.outcome != crate::env::Outcome::Success {
+                failed_seeds.push(episode_seed);
+            }
+            break;
+        }
+    }
+    let n = episodes.max(1) as f64;
+    ExpertReport {
+        task: spec.task.name(),
+        episodes,
+        success_rate: successes as f64 / n,
+        failure_rate: failures as f64 / n,
+        timeout_rate: timeouts as f64 / n,
+        mean_return: ret / n,
+        mean_length: len / n,
+        mean_terms: spec
+            .term_names
+            .iter()
+            .zip(terms)
+            .map(|(name, t)| (*name, t / n))
+            .collect(),
+        failed_seeds,
+    }
+}
+
+/// The reset seed of episode `index` of a run with master seed `seed`.
+pub fn episode_seed(seed: u64, index: u64) -> u64 {
+    common::Rng::derive(seed, index).next_u64()
+}

@@ -1,0 +1,41 @@
+//! Command-line plumbing shared by every binary: the config flags and the exit codes.
+
+use crate::config::{Config, ConfigError};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// `--config FILE` and repeated `--set section.key=value`, flattened into each subcommand.
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct ConfigArgs {
+    /// TOML config file (see configs/); without it the built-in defaults are used.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Override one config value, e.g. --set env.substeps=8 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+impl ConfigArgs {
+    /// The file plus the overrides, checked.
+    pub fn load(&self) -> Result<Config, ConfigError> {
+        Config::load(self.config.as_deref(), &self.set)
+    }
+}
+
+/// An error caused by what the user gave us (as opposed to a failure of the program).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
+
+/// Prints `result`'s error and maps it to the exit code: 2 for bad input (config or
+/// arguments), 1 for anything else.
+pub fn exit_code(result: anyhow::Result<()>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            let bad_input = e.chain().any(|c| c.is::<ConfigError>() || c.is::<BadInput>());
+            ExitCode::from(if bad_input { 2 } else { 1 })
+        }
+    }
+}

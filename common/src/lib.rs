@@ -1,0 +1,13 @@
+//! Shared by every process of the system: the run configuration, the seeded RNG, the
+//! command-line plumbing (config flags, exit codes) and logging.
+//!
+//! Later steps add the IPC message types and the pure-Rust policy forward pass here, so
+//! that actors never link libtorch.
+
+pub mod cli;
+pub mod config;
+pub mod rng;
+pub mod telemetry;
+
+pub use config::{Config, ConfigError, Task};
+pub use rng::Rng;
