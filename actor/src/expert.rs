@@ -29,7 +29,9 @@ const DLS_LAMBDA: f64 = 0.03;
 /// Approach height above a grasp point, m.
 const HOVER: f64 = 0.08;
 /// Grasp-centre height when grasping the 2 cm stick lying on the table (fingertips clear).
-const STICK_GRASP_Z: f64 = 0.024;
+const STICK_GRASP_Z: f64 = 0.028;
+/// The cube is grasped this far above its centre, so the palm clears its top.
+const CUBE_GRASP_LIFT: f64 = 0.005;
 /// Pick-and-Drag: radius of the stick's centre while sweeping, m.
 const SWEEP_RADIUS: f64 = 0.42;
 /// Pick-and-Drag: where the sweep starts, rad before the cube's azimuth.
@@ -61,6 +63,8 @@ pub struct Expert {
     side: f64,
     sweep_phi: f64,
     sweep_end: f64,
+    /// The grasp pose, fixed when the gripper starts closing.
+    grasp: Vector3<f64>,
 }
 
 /// Reads the parts of the state vector the expert uses.
@@ -72,13 +76,11 @@ impl View<'_> {
     fn vec(&self, at: usize) -> Vector3<f64> {
         Vector3::new(self.s[at] as f64, self.s[at + 1] as f64, self.s[at + 2] as f64)
     }
+    /// Yaw of the x axis of the object whose block starts at `at` (quaternion after
+    /// the position, stored x, y, z, w).
     fn yaw(&self, at: usize) -> f64 {
-        let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-            self.s[at + 3] as f64,
-            self.s[at] as f64,
-            self.s[at + 1] as f64,
-            self.s[at + 2] as f64,
-        ));
+        let c = |k: usize| self.s[at + 3 + k] as f64;
+        let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(c(3), c(0), c(1), c(2)));
         let x = q * Vector3::x();
         x.y.atan2(x.x)
     }
@@ -118,6 +120,7 @@ impl Expert {
             side: 1.0,
             sweep_phi: 0.0,
             sweep_end: 0.0,
+            grasp: Vector3::zeros(),
         }
     }
 
@@ -150,6 +153,7 @@ impl Expert {
         let grasped = obs.z[2] > 0.5;
         let yaw = nearest(v.yaw(state::CUBE), FRAC_PI_2, current_yaw);
         let hover = cube + Vector3::new(0.0, 0.0, HOVER);
+        let grasp_point = cube + Vector3::new(0.0, 0.0, CUBE_GRASP_LIFT);
         match self.phase {
             Phase::Approach => {
                 if (tcp.translation.vector - hover).norm() < 0.015 && (current_yaw - yaw).abs() < 0.1 {
@@ -158,16 +162,17 @@ impl Expert {
                 drive(&q, &hover, yaw, false)
             }
             Phase::Descend => {
-                if (tcp.translation.vector - cube).norm() < 0.006 {
+                if (tcp.translation.vector - grasp_point).norm() < 0.006 {
+                    self.grasp = grasp_point;
                     self.enter(Phase::Close);
                 }
-                drive(&q, &cube, yaw, false)
+                drive(&q, &grasp_point, yaw, false)
             }
             Phase::Close => {
                 if grasped && self.steps_in_phase >= CLOSE_STEPS {
                     self.enter(Phase::Carry);
                 }
-                drive(&q, &cube, yaw, true)
+                drive(&q, &self.grasp, current_yaw, true)
             }
             _ => {
                 // Put the cube's centre (not the grasp centre) on the target.
@@ -210,6 +215,7 @@ impl Expert {
             }
             Phase::Descend => {
                 if (p - grasp_point).norm() < 0.006 {
+                    self.grasp = grasp_point;
                     self.enter(Phase::Close);
                 }
                 drive(&q, &grasp_point, stick_yaw, false)
@@ -223,10 +229,10 @@ impl Expert {
                     self.sweep_end = target_phi - self.side * reach;
                     self.enter(Phase::Lift);
                 }
-                drive(&q, &grasp_point, stick_yaw, true)
+                drive(&q, &self.grasp, current_yaw, true)
             }
             Phase::Lift => {
-                let up = Vector3::new(grasp_point.x, grasp_point.y, HOVER);
+                let up = Vector3::new(self.grasp.x, self.grasp.y, HOVER);
                 if (p - up).norm() < 0.02 {
                     self.enter(Phase::Transfer);
                 }

@@ -52,7 +52,7 @@ pub const BASE_RADIUS: f64 = 0.075;
 
 /// Distance along the flange axis (z6) from the flange to the grasp centre between the
 /// finger pads (R: set by our gripper geometry, see `ur3::gripper`).
-pub const TCP_OFFSET: f64 = 0.06;
+pub const TCP_OFFSET: f64 = 0.055;
 
 /// Home configuration: the arm upright over the table, gripper pointing down.
 pub const HOME: [f64; 6] = [0.0, -FRAC_PI_2, FRAC_PI_2, -FRAC_PI_2, -FRAC_PI_2, 0.0];

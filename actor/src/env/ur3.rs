@@ -39,11 +39,11 @@ pub const TARGET_RADIUS: f32 = 0.015;
 
 // ---- gripper geometry (R), in the flange frame (z6 out of the flange) ----
 /// Palm box half extents and centre on z6; its mass, kg.
-pub const PALM_HALF: [f32; 3] = [0.02, 0.05, 0.02];
-pub const PALM_Z: f32 = 0.02;
+pub const PALM_HALF: [f32; 3] = [0.02, 0.05, 0.015];
+pub const PALM_Z: f32 = 0.015;
 pub const PALM_MASS: f32 = 0.3;
 /// Finger box half extents (x6 width, y6 thickness, z6 length) and mass per finger.
-pub const FINGER_HALF: [f32; 3] = [0.012, 0.008, 0.02];
+pub const FINGER_HALF: [f32; 3] = [0.012, 0.008, 0.025];
 pub const FINGER_MASS: f32 = 0.05;
 /// Finger joint travel: half the gap between the pads, m (open = 9 cm gap).
 pub const FINGER_OPEN: f32 = 0.045;
@@ -928,7 +928,7 @@ mod probe2 {
         for task in [Task::PickAndLift, Task::PickAndDrag] {
             let mut env = Ur3Env::new(task, EnvConfig::default());
             let t0 = std::time::Instant::now();
-            let r = evaluate(&mut env, 1, 20);
+            let r = evaluate(&mut env, 1, 50);
             println!("{task:?} {:?} in {:?}", r, t0.elapsed());
         }
     }
@@ -937,7 +937,8 @@ mod probe2 {
         let task = if std::env::var("DRAG").is_ok() { Task::PickAndDrag } else { Task::PickAndLift };
         let mut env = Ur3Env::new(task, EnvConfig::default());
         let mut ex = Expert::new(task);
-        let mut obs = env.reset(episode_seed(1, 0));
+        let seed: u64 = std::env::var("SEED").map(|s| s.parse().unwrap()).unwrap_or(episode_seed(1, 0));
+        let mut obs = env.reset(seed);
         for t in 0..100 {
             let a = ex.act(&obs);
             let st = env.step(&a);
@@ -945,6 +946,29 @@ mod probe2 {
             println!("t {t} {:?} tcp {:?} cube {:?} tgt {:?} stick {:?} z {:?} r {:.2} {:?} fing {:?}", format!("{:?}", ex).split(',').nth(1), f.gripper, f.cube, f.target, f.stick, st.obs.z, st.reward, st.outcome, &st.obs.state[25..27]);
             obs = st.obs;
             if st.outcome.is_done() { break; }
+        }
+    }
+}
+#[cfg(test)]
+mod probe3 {
+    use super::*;
+    use crate::expert::*;
+    #[test]
+    fn probe_yaw() {
+        let mut env = Ur3Env::new(Task::PickAndDrag, EnvConfig::default());
+        let mut ex = Expert::new(Task::PickAndDrag);
+        let seed: u64 = std::env::var("SEED").map(|s| s.parse().unwrap()).unwrap_or(1);
+        let mut obs = env.reset(seed);
+        for t in 0..24 {
+            let a = ex.act(&obs);
+            let st = env.step(&a);
+            let b = &env.scene().world.bodies;
+            let fl = b[env.scene().link_bodies[6]].rotation();
+            let y6 = *fl * Vector::Y;
+            let sr = b[env.scene().stick.unwrap().0].rotation();
+            let sx = *sr * Vector::X;
+            println!("t {t} y6yaw {:.3} stickyaw {:.3} fing {:?} grasp {} a6 {}", y6.y.atan2(y6.x), sx.y.atan2(sx.x), &st.obs.state[25..27], st.obs.z[4], a[6]);
+            obs = st.obs;
         }
     }
 }
