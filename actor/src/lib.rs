@@ -1,5 +1,9 @@
 //! The actor side of the system: the environments (rapier3d UR3 tasks and Pendulum), the
-//! scripted expert that proves the UR3 tasks solvable, and pictures of the scene.
+//! scripted expert that proves the UR3 tasks solvable, pictures of the scene, and the
+//! env benchmark. Step 3 adds the acting process that publishes transitions.
 
+pub mod bench;
+pub mod cli;
 pub mod env;
 pub mod expert;
+pub mod render;

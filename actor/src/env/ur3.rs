@@ -489,6 +489,16 @@ impl Scene {
         mb.generalized_velocity_mut().fill(0.0);
         mb.forward_kinematics(&self.world.bodies, false);
         mb.update_rigid_bodies(&mut self.world.bodies, false);
+        // Move the colliders with their bodies and refresh contacts and sensors, so the
+        // first observation describes the placed arm.
+        let w = &mut self.world;
+        for (_, collider) in w.colliders.iter_mut() {
+            if let (Some(body), Some(local)) = (collider.parent(), collider.position_wrt_parent()) {
+                let pose = *w.bodies[body].position() * *local;
+                collider.set_position(pose);
+            }
+        }
+        self.world.detect_collisions(&(), &());
         for i in 0..6 {
             self.reference[i] = q[i] as f32;
         }
