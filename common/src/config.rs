@@ -64,10 +64,11 @@ pub struct EnvConfig {
     pub max_steps: u32,
     /// Simulated seconds per env step (R: 0.05 s, a 20 Hz controller).
     pub control_dt: f32,
-    /// Physics substeps per env step (R: 6, i.e. 120 Hz; `rapier-notes.md` measured that
-    /// 120 Hz holds the grasp).
+    /// Physics substeps per env step (R: 4, i.e. 80 Hz: the fewest that keep the
+    /// expert's success rates and the grasp, see the README's env benchmark).
     pub substeps: u32,
-    /// Rapier solver iterations per substep (R: 4).
+    /// Rapier solver iterations per substep (R: 4; 2 are 40 % faster but let a held cube slip; the
+    /// multibody's mass matrix, not the contacts, dominates the cost).
     pub solver_iterations: u32,
     /// Force limit of each finger's prismatic motor, N (R: 5 N; 1 N is the Coulomb minimum
     /// for the 0.1 kg cube at friction 1).
@@ -79,7 +80,7 @@ impl Default for EnvConfig {
         Self {
             max_steps: 100,
             control_dt: 0.05,
-            substeps: 6,
+            substeps: 4,
             solver_iterations: 4,
             finger_force: 5.0,
         }

@@ -130,11 +130,13 @@ mod tests {
     fn home_pose_points_down_in_front() {
         let t = tcp_pose(&HOME);
         let flange = frames(&HOME)[6].translation.vector;
-        // Hand-checked DH product at HOME: flange at (0.299, 0.112, 0.314) after the base turn.
-        assert!((flange - Vector3::new(0.29860, 0.11235, 0.31405)).norm() < 1e-4, "{flange}");
+        // At HOME the forearm is horizontal and the wrist points down, so by hand:
+        // x = -a3 + d5, y = d4, z = d1 - a2 - d6 (after the base's half turn).
+        let by_hand = Vector3::new(-DH_A[2] + DH_D[4], DH_D[3], DH_D[0] - DH_A[1] - DH_D[5]);
+        assert!((flange - by_hand).norm() < 1e-12, "{flange}");
         let down = t.rotation * Vector3::z();
         assert!((down - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-9);
-        assert!((t.translation.vector.z - (0.31405 - TCP_OFFSET)).abs() < 1e-4);
+        assert!((t.translation.vector.z - (by_hand.z - TCP_OFFSET)).abs() < 1e-12);
     }
 
     #[test]

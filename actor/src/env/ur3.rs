@@ -54,9 +54,9 @@ pub const PAD_SENSOR_DEPTH: f32 = 0.002;
 // ---- control (R) ----
 /// Arm motor stiffness and damping (acceleration-based model), see the module docs.
 pub const ARM_STIFFNESS: f32 = 1.0e4;
-pub const ARM_DAMPING: f32 = 1.0e3;
+pub const ARM_DAMPING: f32 = 3.0e3;
 /// The integrated reference may lead the measured angle by at most this much (anti wind-up).
-pub const REFERENCE_BAND: f32 = 0.05;
+pub const REFERENCE_BAND: f32 = 0.025;
 /// Finger position motor gains (acceleration-based); the force cap is `finger_force`.
 pub const FINGER_STIFFNESS: f32 = 2.0e3;
 pub const FINGER_DAMPING: f32 = 1.0e2;
@@ -896,89 +896,129 @@ impl Env for Ur3Env {
     }
 }
 
+
 #[cfg(test)]
-mod probe {
+mod tests {
     use super::*;
-    #[test]
-    fn probe_hold_and_fk() {
-        let cfg = EnvConfig::default();
-        let mut env = Ur3Env::new(Task::PickAndLift, cfg);
-        env.reset(3);
-        let q0 = env.layout().q0;
-        let s = env.scene();
-        let fl = s.world.bodies[s.link_bodies[6]].translation();
-        let fk = kin::frames(&q0)[6].translation.vector;
-        println!("flange sim {fl:?} fk {fk:?}");
-        let t0 = std::time::Instant::now();
-        for k in 0..40 {
-            let st = env.step(&[0.0; 7]);
-            if k % 10 == 0 || k == 39 {
-                let (q, qd, f, _) = env.scene().joints();
-                let dq: Vec<f32> = (0..6).map(|i| q[i] - q0[i] as f32).collect();
-                println!("k {k} dq {dq:?} qd {qd:?} fingers {f:?} r {:.3} z {:?} {:?}", st.reward, st.obs.z, st.outcome);
-            }
-        }
-        println!("40 steps in {:?}", t0.elapsed());
-        let mut a = [0.0f32; 7];
-        a[0] = 0.5;
-        a[6] = 1.0;
-        for _ in 0..10 {
-            env.step(&a);
-        }
-        let (q, qd, f, _) = env.scene().joints();
-        println!("after 0.5s at 90deg/s: dq0 {} qd0 {} fingers {f:?}", q[0] - q0[0] as f32, qd[0]);
-    }
-}
-#[cfg(test)]
-mod probe2 {
-    use super::*;
-    use crate::expert::*;
-    #[test]
-    fn probe_expert() {
-        for task in [Task::PickAndLift, Task::PickAndDrag] {
-            let mut env = Ur3Env::new(task, EnvConfig::default());
-            let t0 = std::time::Instant::now();
-            let r = evaluate(&mut env, 1, 50);
-            println!("{task:?} {:?} in {:?}", r, t0.elapsed());
+
+    /// A constructed instant: gripper at (0.3, 0, 0.1) with pads 2.5 cm either side along
+    /// y, the cube between them, target 10 cm above, stick 20 cm to the side.
+    fn facts() -> Facts {
+        let g = Vector::new(0.3, 0.0, 0.1);
+        Facts {
+            gripper: g,
+            pads: [g + Vector::new(0.0, 0.025, 0.0), g - Vector::new(0.0, 0.025, 0.0)],
+            gripper_up: Vector::Z,
+            cube: g,
+            stick: Some(g + Vector::new(0.0, 0.2, 0.0)),
+            target: g + Vector::new(0.0, 0.0, 0.1),
+            cube_contacts: [true, true],
+            stick_contacts: [false, false],
+            cube_in_target: false,
+            stick_on_table: true,
         }
     }
+
     #[test]
-    fn probe_trace() {
-        let task = if std::env::var("DRAG").is_ok() { Task::PickAndDrag } else { Task::PickAndLift };
-        let mut env = Ur3Env::new(task, EnvConfig::default());
-        let mut ex = Expert::new(task);
-        let seed: u64 = std::env::var("SEED").map(|s| s.parse().unwrap()).unwrap_or(episode_seed(1, 0));
-        let mut obs = env.reset(seed);
-        for t in 0..100 {
-            let a = ex.act(&obs);
-            let st = env.step(&a);
-            let f = env.scene().facts();
-            println!("t {t} {:?} tcp {:?} cube {:?} tgt {:?} stick {:?} z {:?} r {:.2} {:?} fing {:?}", format!("{:?}", ex).split(',').nth(1), f.gripper, f.cube, f.target, f.stick, st.obs.z, st.reward, st.outcome, &st.obs.state[25..27]);
-            obs = st.obs;
-            if st.outcome.is_done() { break; }
-        }
+    fn lift_reward_terms() {
+        let f = facts();
+        let r = reward_terms(Task::PickAndLift, &f, 7);
+        assert_eq!(r[0], 0.0, "reaching: gripper at the cube");
+        assert!((r[1] - 1.0).abs() < 1e-6, "fingers: cube centred between the pads");
+        assert_eq!(r[2], 1.0, "grasping: both pads touch");
+        assert!((r[3] + 0.1).abs() < 1e-6, "moving: cube 10 cm from the target");
+        assert_eq!(r[4], 0.0, "no success yet");
+        let mut g = f;
+        g.cube_contacts = [true, false];
+        g.cube = f.gripper + Vector::new(0.1, 0.0, 0.0);
+        g.cube_in_target = true;
+        let r = reward_terms(Task::PickAndLift, &g, 7);
+        assert!((r[0] + 0.1).abs() < 1e-6);
+        assert_eq!(r[2], 0.0, "one pad is not a grasp");
+        assert_eq!(r[4], T_MAX - 7.0, "success pays T_max - step");
+        // Both pads on the same side of the object: psi = 0, r_fingers = -1.
+        let pads = [Vector::new(1.0, 0.0, 0.0), Vector::new(2.0, 0.0, 0.0)];
+        assert!((fingers(Vector::ZERO, pads) + 1.0).abs() < 1e-6);
+        // At right angles: 0.
+        let pads = [Vector::new(1.0, 0.0, 0.0), Vector::new(0.0, 1.0, 0.0)];
+        assert!(fingers(Vector::ZERO, pads).abs() < 1e-6);
     }
-}
-#[cfg(test)]
-mod probe3 {
-    use super::*;
-    use crate::expert::*;
+
     #[test]
-    fn probe_yaw() {
-        let mut env = Ur3Env::new(Task::PickAndDrag, EnvConfig::default());
-        let mut ex = Expert::new(Task::PickAndDrag);
-        let seed: u64 = std::env::var("SEED").map(|s| s.parse().unwrap()).unwrap_or(1);
-        let mut obs = env.reset(seed);
-        for t in 0..24 {
-            let a = ex.act(&obs);
-            let st = env.step(&a);
-            let b = &env.scene().world.bodies;
-            let fl = b[env.scene().link_bodies[6]].rotation();
-            let y6 = *fl * Vector::Y;
-            let sr = b[env.scene().stick.unwrap().0].rotation();
-            let sx = *sr * Vector::X;
-            println!("t {t} y6yaw {:.3} stickyaw {:.3} fing {:?} grasp {} a6 {}", y6.y.atan2(y6.x), sx.y.atan2(sx.x), &st.obs.state[25..27], st.obs.z[4], a[6]);
-            obs = st.obs;
-        }
+    fn drag_reward_terms_use_the_stick() {
+        let mut f = facts();
+        f.stick_contacts = [true, true];
+        let r = reward_terms(Task::PickAndDrag, &f, 3);
+        assert!((r[0] + 0.2).abs() < 1e-6, "reaching the stick");
+        assert!((r[1] + 1.0).abs() < 1e-5, "pads both on one side of the stick");
+        assert_eq!(r[2], 1.0, "grasping the stick");
+        assert!((r[3] + 0.2).abs() < 1e-6, "moving: stick to cube");
+        assert!((r[4] + 0.1).abs() < 1e-6, "moving: cube to target");
+        assert_eq!(r[5], 0.0);
+        f.cube_in_target = true;
+        assert_eq!(reward_terms(Task::PickAndDrag, &f, 3)[5], T_MAX - 3.0);
+    }
+
+    #[test]
+    fn heuristics() {
+        let f = facts();
+        let z = heuristic(Task::PickAndLift, &f);
+        assert_eq!(z.len(), 5);
+        assert_eq!(z[0], 0.0);
+        assert!((z[1] - 0.1).abs() < 1e-6);
+        assert_eq!(z[2], 1.0);
+        assert!((z[3] - 1.0).abs() < 1e-6);
+        assert_eq!(z[4], 1.0, "pointing down");
+        let z = heuristic(Task::PickAndDrag, &f);
+        assert_eq!(z.len(), 7);
+        let d = |a: f32, b: f32| assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+        d(z[0], 0.2);
+        d(z[1], 0.2);
+        d(z[2], 0.1);
+        d(z[3], (0.2f32 * 0.2 + 0.1 * 0.1).sqrt());
+        assert_eq!(z[4], 0.0, "the stick is not grasped");
+        assert!(gripper_alignment(Vector::X).abs() < 1e-6, "horizontal approach axis");
+        assert!((gripper_alignment(-Vector::Z) + 1.0).abs() < 1e-6, "pointing up");
+    }
+
+    #[test]
+    fn terminations() {
+        let h = History {
+            cube_start: facts().cube,
+            stick_lifted: false,
+        };
+        let lift = |f: &Facts, h: &History, t| outcome(Task::PickAndLift, f, h, t, 100);
+        let mut f = facts();
+        assert_eq!(lift(&f, &h, 5), Outcome::Running);
+        assert_eq!(lift(&f, &h, 100), Outcome::TimeOut);
+        assert!(Outcome::TimeOut.is_truncated() && !Outcome::TimeOut.is_terminal());
+        f.cube_in_target = true;
+        assert_eq!(lift(&f, &h, 100), Outcome::Success, "success wins over the time-out");
+        assert!(Outcome::Success.is_terminal());
+        let mut f = facts();
+        f.cube.z = -FALL_DEPTH - 0.01;
+        assert_eq!(lift(&f, &h, 5), Outcome::Failure(Failure::CubeFell));
+        // Displaced while held: fine; displaced while untouched: pushing.
+        let mut f = facts();
+        f.cube.x += PUSH_LIMIT + 0.01;
+        assert_eq!(lift(&f, &h, 5), Outcome::Running);
+        f.cube_contacts = [false, false];
+        assert_eq!(lift(&f, &h, 5), Outcome::Failure(Failure::CubePushed));
+        f.cube.x = h.cube_start.x + PUSH_LIMIT - 0.005;
+        assert_eq!(lift(&f, &h, 5), Outcome::Running, "small nudges are allowed");
+        // Pick-and-Drag: a stick on the table is only dropped after it was lifted.
+        let drag = |f: &Facts, h: &History| outcome(Task::PickAndDrag, f, h, 5, 100);
+        let f = facts();
+        assert_eq!(drag(&f, &h), Outcome::Running);
+        let mut held = facts();
+        held.stick_contacts = [true, true];
+        held.stick_on_table = false;
+        let mut h2 = h;
+        h2.observe(&held);
+        assert!(h2.stick_lifted);
+        assert_eq!(drag(&f, &h2), Outcome::Failure(Failure::StickDropped));
+        let mut f = facts();
+        f.cube.x += 0.2;
+        assert_eq!(drag(&f, &h), Outcome::Running, "pushing the cube is the Drag task");
     }
 }
