@@ -9,7 +9,10 @@ use common::{Config, Task};
 use std::path::PathBuf;
 
 #[derive(Debug, Parser)]
-#[command(name = "actor", about = "UR3 environments, the scripted expert and the acting process")]
+#[command(
+    name = "actor",
+    about = "UR3 environments, the scripted expert and the acting process"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -88,7 +91,11 @@ fn ur3_task(cfg: &Config) -> anyhow::Result<Task> {
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Expert { common, episodes, json } => {
+        Command::Expert {
+            common,
+            episodes,
+            json,
+        } => {
             let cfg = common.load()?;
             let task = ur3_task(&cfg)?;
             let mut env = Ur3Env::new(task, cfg.env.clone());
@@ -111,7 +118,11 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 }
             }
         }
-        Command::BenchEnv { common, steps, json } => {
+        Command::BenchEnv {
+            common,
+            steps,
+            json,
+        } => {
             let cfg = common.load()?;
             let b = bench::bench_env(&cfg, steps);
             if json {

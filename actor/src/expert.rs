@@ -74,7 +74,11 @@ struct View<'a> {
 
 impl View<'_> {
     fn vec(&self, at: usize) -> Vector3<f64> {
-        Vector3::new(self.s[at] as f64, self.s[at + 1] as f64, self.s[at + 2] as f64)
+        Vector3::new(
+            self.s[at] as f64,
+            self.s[at + 1] as f64,
+            self.s[at + 2] as f64,
+        )
     }
     /// Yaw of the x axis of the object whose block starts at `at` (quaternion after
     /// the position, stored x, y, z, w).
@@ -97,7 +101,8 @@ fn down_at(yaw: f64) -> UnitQuaternion<f64> {
         1.0, 0.0, 0.0, //
         0.0, 0.0, -1.0,
     ));
-    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * UnitQuaternion::from_rotation_matrix(&r0)
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+        * UnitQuaternion::from_rotation_matrix(&r0)
 }
 
 /// Wraps into [-pi, pi).
@@ -156,7 +161,9 @@ impl Expert {
         let grasp_point = cube + Vector3::new(0.0, 0.0, CUBE_GRASP_LIFT);
         match self.phase {
             Phase::Approach => {
-                if (tcp.translation.vector - hover).norm() < 0.015 && (current_yaw - yaw).abs() < 0.1 {
+                if (tcp.translation.vector - hover).norm() < 0.015
+                    && (current_yaw - yaw).abs() < 0.1
+                {
                     self.enter(Phase::Descend);
                 }
                 drive(&q, &hover, yaw, false)
@@ -254,7 +261,8 @@ impl Expert {
             }
             _ => {
                 if self.side * wrap(self.sweep_end - self.sweep_phi) > 0.0 {
-                    self.sweep_phi += self.side * SWEEP_RATE.min(wrap(self.sweep_end - self.sweep_phi).abs());
+                    self.sweep_phi +=
+                        self.side * SWEEP_RATE.min(wrap(self.sweep_end - self.sweep_phi).abs());
                 }
                 let (goal, yaw) = stick_goal(self.sweep_phi, stick_z);
                 drive(&q, &goal, yaw, true)

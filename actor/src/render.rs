@@ -7,7 +7,9 @@
 
 use crate::env::ur3::Scene;
 use rapier3d::prelude::*;
-use tiny_skia::{Color, FillRule, Paint, PathBuilder, Pixmap, PixmapPaint, Rect, Stroke, Transform};
+use tiny_skia::{
+    Color, FillRule, Paint, PathBuilder, Pixmap, PixmapPaint, Rect, Stroke, Transform,
+};
 
 /// Size of one view, pixels, and the world window it shows, m.
 const VIEW_PX: u32 = 320;
@@ -97,7 +99,9 @@ fn convex_hull(mut p: Vec<[f32; 2]>) -> Vec<[f32; 2]> {
             Box::new(p.iter().rev())
         };
         for &q in iter {
-            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
+            {
                 hull.pop();
             }
             hull.push(q);
@@ -161,7 +165,11 @@ fn draw_view(scene: &Scene, axes: (usize, usize), vertical: [f32; 2], depth: usi
             Part::Pad { .. } | Part::Target => f32::MAX,
             _ => d,
         };
-        items.push((order, part, convex_hull(pts.into_iter().map(to_px).collect())));
+        items.push((
+            order,
+            part,
+            convex_hull(pts.into_iter().map(to_px).collect()),
+        ));
     }
     items.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(std::cmp::Ordering::Equal));
     let mut outline = Paint::default();
@@ -185,7 +193,13 @@ fn draw_view(scene: &Scene, axes: (usize, usize), vertical: [f32; 2], depth: usi
             let mut paint = Paint::default();
             paint.set_color(part.color());
             paint.anti_alias = true;
-            pm.fill_path(&path, &paint, FillRule::Winding, Transform::identity(), None);
+            pm.fill_path(
+                &path,
+                &paint,
+                FillRule::Winding,
+                Transform::identity(),
+                None,
+            );
             pm.stroke_path(&path, &outline, &stroke, Transform::identity(), None);
         }
     }
@@ -201,7 +215,14 @@ pub fn snapshot(scene: &Scene) -> Pixmap {
     out.fill(Color::from_rgba8(90, 90, 100, 255));
     let paint = PixmapPaint::default();
     out.draw_pixmap(1, 1, side.as_ref(), &paint, Transform::identity(), None);
-    out.draw_pixmap(VIEW_PX as i32 + 2, 1, top.as_ref(), &paint, Transform::identity(), None);
+    out.draw_pixmap(
+        VIEW_PX as i32 + 2,
+        1,
+        top.as_ref(),
+        &paint,
+        Transform::identity(),
+        None,
+    );
     out
 }
 
@@ -219,7 +240,14 @@ pub fn strip(frames: &[(f32, Pixmap)], columns: usize) -> Option<Pixmap> {
     for (i, (fraction, frame)) in frames.iter().enumerate() {
         let x = (i % columns) as u32 * w;
         let y = (i / columns) as u32 * h;
-        out.draw_pixmap(x as i32, y as i32, frame.as_ref(), &PixmapPaint::default(), Transform::identity(), None);
+        out.draw_pixmap(
+            x as i32,
+            y as i32,
+            frame.as_ref(),
+            &PixmapPaint::default(),
+            Transform::identity(),
+            None,
+        );
         if let Some(r) = Rect::from_xywh(x as f32, y as f32, (w as f32 * fraction).max(1.0), 4.0) {
             out.fill_rect(r, &bar, Transform::identity(), None);
         }

@@ -26,19 +26,34 @@ fn close(a: [f64; 3], b: [f64; 3], tol: f64) -> bool {
 fn state_dimensions_and_layout() {
     for (task, dim, zdim) in [(Task::PickAndLift, 55, 5), (Task::PickAndDrag, 68, 7)] {
         let mut e = env(task);
-        assert_eq!((e.spec().state_dim, e.spec().z_dim, e.spec().action_dim), (dim, zdim, 7));
+        assert_eq!(
+            (e.spec().state_dim, e.spec().z_dim, e.spec().action_dim),
+            (dim, zdim, 7)
+        );
         let obs = e.reset(11);
         let l = e.layout().clone();
         let s = &obs.state;
         assert_eq!((s.len(), obs.z.len()), (dim, zdim), "{task:?}");
         for i in 0..6 {
-            assert!((s[state::JOINT_POS + i] as f64 - l.q0[i]).abs() < 1e-5, "joint {i}");
+            assert!(
+                (s[state::JOINT_POS + i] as f64 - l.q0[i]).abs() < 1e-5,
+                "joint {i}"
+            );
         }
         // The end-effector block is the grasp centre of the DH forward kinematics.
         let tcp = kin::tcp_pose(&l.q0).translation.vector;
-        assert!(close(vec3(s, state::EE_POS), [tcp.x, tcp.y, tcp.z], 1e-4), "{task:?}");
-        for (i, f) in s[state::FINGER_POS..state::FINGER_POS + 2].iter().enumerate() {
-            assert!((f - actor::env::ur3::FINGER_OPEN).abs() < 1e-4, "finger {i} open");
+        assert!(
+            close(vec3(s, state::EE_POS), [tcp.x, tcp.y, tcp.z], 1e-4),
+            "{task:?}"
+        );
+        for (i, f) in s[state::FINGER_POS..state::FINGER_POS + 2]
+            .iter()
+            .enumerate()
+        {
+            assert!(
+                (f - actor::env::ur3::FINGER_OPEN).abs() < 1e-4,
+                "finger {i} open"
+            );
         }
         assert!(close(vec3(s, state::CUBE), l.cube, 1e-3));
         if let Some((stick, _)) = l.stick {
@@ -46,14 +61,21 @@ fn state_dimensions_and_layout() {
         }
         let t = state::target(dim);
         assert!(close(vec3(s, t), l.target, 1e-6));
-        assert_eq!(&s[t + 3..t + 13], &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(
+            &s[t + 3..t + 13],
+            &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        );
         // Quaternions are unit; the initial state is at rest.
         let objects = if task == Task::PickAndDrag { 3 } else { 2 };
-        for at in std::iter::once(state::EE_QUAT).chain((0..objects).map(|k| state::CUBE + 13 * k + 3)) {
+        for at in
+            std::iter::once(state::EE_QUAT).chain((0..objects).map(|k| state::CUBE + 13 * k + 3))
+        {
             let n: f32 = s[at..at + 4].iter().map(|x| x * x).sum();
             assert!((n - 1.0).abs() < 1e-4, "quaternion at {at}");
         }
-        assert!(s[state::JOINT_VEL..state::JOINT_VEL + 6].iter().all(|v| v.abs() < 1e-6));
+        assert!(s[state::JOINT_VEL..state::JOINT_VEL + 6]
+            .iter()
+            .all(|v| v.abs() < 1e-6));
     }
 }
 
@@ -67,7 +89,12 @@ fn same_seed_same_actions_bit_identical() {
             let act: Vec<f32> = (0..7).map(|_| rng.range(-1.0, 1.0) as f32).collect();
             let (sa, sb) = (a.step(&act), b.step(&act));
             let bits = |s: &actor::env::Step| {
-                s.obs.state.iter().chain(&s.obs.z).map(|x| x.to_bits()).collect::<Vec<_>>()
+                s.obs
+                    .state
+                    .iter()
+                    .chain(&s.obs.z)
+                    .map(|x| x.to_bits())
+                    .collect::<Vec<_>>()
             };
             assert_eq!(bits(&sa), bits(&sb), "{task:?}");
             assert_eq!(sa.reward.to_bits(), sb.reward.to_bits());
@@ -88,7 +115,10 @@ fn resets_stay_in_the_documented_ranges() {
         let (r, phi) = polar(l.cube);
         assert!(within(r, ranges::LIFT_CUBE_R) && within(phi, ranges::LIFT_CUBE_PHI));
         assert!(within(l.cube_yaw, ranges::CUBE_YAW));
-        assert!((l.cube[2] - CUBE_SIZE as f64 / 2.0).abs() < 1e-9, "on the table");
+        assert!(
+            (l.cube[2] - CUBE_SIZE as f64 / 2.0).abs() < 1e-9,
+            "on the table"
+        );
         let (tr, tphi) = polar(l.target);
         assert!(within(tr, ranges::LIFT_TARGET_R) && within(tphi, ranges::LIFT_TARGET_PHI));
         assert!(within(l.target[2], ranges::LIFT_TARGET_Z));
@@ -137,19 +167,32 @@ fn joint_speed_and_position_limits_hold() {
         for i in 0..6 {
             let v = s[state::JOINT_VEL + i];
             peak[i] = peak[i].max(v.abs());
-            assert!(v.abs() <= JOINTS[i].max_speed as f32 * 1.05, "joint {i} at {v} rad/s");
+            assert!(
+                v.abs() <= JOINTS[i].max_speed as f32 * 1.05,
+                "joint {i} at {v} rad/s"
+            );
             if let Some(limit) = JOINTS[i].limit {
-                assert!(s[state::JOINT_POS + i].abs() <= limit as f32 + 0.01, "joint {i}");
+                assert!(
+                    s[state::JOINT_POS + i].abs() <= limit as f32 + 0.01,
+                    "joint {i}"
+                );
             }
         }
         if t == 159 {
             let elbow = s[state::JOINT_POS + 2];
-            assert!((elbow - std::f32::consts::PI).abs() < 0.02, "elbow held at its limit: {elbow}");
+            assert!(
+                (elbow - std::f32::consts::PI).abs() < 0.02,
+                "elbow held at its limit: {elbow}"
+            );
         }
     }
     // The commanded speeds were actually reached.
     for i in [0, 3, 4, 5] {
-        assert!(peak[i] > JOINTS[i].max_speed as f32 * 0.9, "joint {i} peaked at {}", peak[i]);
+        assert!(
+            peak[i] > JOINTS[i].max_speed as f32 * 0.9,
+            "joint {i} peaked at {}",
+            peak[i]
+        );
     }
 }
 
@@ -166,7 +209,11 @@ fn released_cube_falls_and_rests_on_the_table() {
     }
     let z = s[state::CUBE + 2];
     assert!((z - CUBE_SIZE / 2.0).abs() < 2e-3, "cube centre at {z}");
-    let speed: f32 = s[state::CUBE + 7..state::CUBE + 10].iter().map(|v| v * v).sum::<f32>().sqrt();
+    let speed: f32 = s[state::CUBE + 7..state::CUBE + 10]
+        .iter()
+        .map(|v| v * v)
+        .sum::<f32>()
+        .sqrt();
     assert!(speed < 1e-2, "at rest: {speed} m/s");
 }
 
@@ -199,7 +246,10 @@ fn a_grasp_holds_the_cube() {
         assert_eq!(obs.z[2], 1.0, "both pads keep touching the cube");
     }
     let after = offset(&obs.state);
-    assert!(close(before, after, 3e-3), "the cube slipped: {before:?} -> {after:?}");
+    assert!(
+        close(before, after, 3e-3),
+        "the cube slipped: {before:?} -> {after:?}"
+    );
     assert!(obs.state[state::CUBE + 2] > 0.07, "still up");
 }
 

@@ -34,7 +34,9 @@ pub fn exit_code(result: anyhow::Result<()>) -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            let bad_input = e.chain().any(|c| c.is::<ConfigError>() || c.is::<BadInput>());
+            let bad_input = e
+                .chain()
+                .any(|c| c.is::<ConfigError>() || c.is::<BadInput>());
             ExitCode::from(if bad_input { 2 } else { 1 })
         }
     }

@@ -134,11 +134,13 @@ impl Config {
                     message: e.into_inner().to_string(),
                 }
             })?;
-        config.validate().map_err(|(key, message)| ConfigError::Invalid {
-            origin,
-            key: key.to_string(),
-            message,
-        })?;
+        config
+            .validate()
+            .map_err(|(key, message)| ConfigError::Invalid {
+                origin,
+                key: key.to_string(),
+                message,
+            })?;
         Ok(config)
     }
 
@@ -195,7 +197,9 @@ fn read_table(file: &Path) -> Result<toml::Table, ConfigError> {
 
 /// Applies one `a.b=value` override; returns the dotted key.
 fn apply_set(table: &mut toml::Table, arg: &str) -> Result<String, ConfigError> {
-    let bad = || ConfigError::SetSyntax { arg: arg.to_string() };
+    let bad = || ConfigError::SetSyntax {
+        arg: arg.to_string(),
+    };
     let (key, raw) = arg.split_once('=').ok_or_else(bad)?;
     let key = key.trim();
     let parts: Vec<&str> = key.split('.').collect();
@@ -263,8 +267,11 @@ mod tests {
     #[test]
     fn defaults_and_overrides() {
         let f = write("[run]\nseed = 5\ntask = \"pick-and-drag\"\n[env]\nsubsteps = 8\n");
-        let c = Config::load(Some(&f.0), &["env.substeps=10".into(), "run.task=pendulum".into()])
-            .unwrap();
+        let c = Config::load(
+            Some(&f.0),
+            &["env.substeps=10".into(), "run.task=pendulum".into()],
+        )
+        .unwrap();
         assert_eq!(c.run.seed, 5);
         assert_eq!(c.run.task, Task::Pendulum);
         assert_eq!(c.env.substeps, 10);
@@ -287,15 +294,24 @@ mod tests {
         let msg = Config::load(None, &["env.substeps=\"many\"".into()])
             .unwrap_err()
             .to_string();
-        assert!(msg.contains("--set env.substeps") && msg.contains("u32"), "{msg}");
+        assert!(
+            msg.contains("--set env.substeps") && msg.contains("u32"),
+            "{msg}"
+        );
         let msg = Config::load(None, &["env.substeps=0".into()])
             .unwrap_err()
             .to_string();
-        assert!(msg.contains("env.substeps") && msg.contains("1..=1000"), "{msg}");
+        assert!(
+            msg.contains("env.substeps") && msg.contains("1..=1000"),
+            "{msg}"
+        );
         let msg = Config::load(None, &["run.task=juggle".into()])
             .unwrap_err()
             .to_string();
-        assert!(msg.contains("run.task") && msg.contains("pick-and-lift"), "{msg}");
+        assert!(
+            msg.contains("run.task") && msg.contains("pick-and-lift"),
+            "{msg}"
+        );
     }
 
     #[test]

@@ -8,6 +8,8 @@ pub mod cli;
 pub mod config;
 pub mod rng;
 pub mod telemetry;
+pub mod transition;
 
 pub use config::{Config, ConfigError, Task};
 pub use rng::Rng;
+pub use transition::Transition;

@@ -38,12 +38,60 @@ const DEG180: f64 = PI;
 const DEG360: f64 = 2.0 * PI;
 
 pub const JOINTS: [JointData; 6] = [
-    JointData { name: "shoulder_pan", mass: 2.0, com: [0.0, -0.02, 0.0], max_effort: 56.0, max_speed: DEG180, limit: Some(DEG360), radius: 0.045 },
-    JointData { name: "shoulder_lift", mass: 3.42, com: [0.13, 0.0, 0.1157], max_effort: 56.0, max_speed: DEG180, limit: Some(DEG360), radius: 0.04 },
-    JointData { name: "elbow", mass: 1.26, com: [0.05, 0.0, 0.0238], max_effort: 28.0, max_speed: DEG180, limit: Some(DEG180), radius: 0.035 },
-    JointData { name: "wrist_1", mass: 0.8, com: [0.0, 0.0, 0.01], max_effort: 12.0, max_speed: DEG360, limit: Some(DEG360), radius: 0.032 },
-    JointData { name: "wrist_2", mass: 0.8, com: [0.0, 0.0, 0.01], max_effort: 12.0, max_speed: DEG360, limit: Some(DEG360), radius: 0.032 },
-    JointData { name: "wrist_3", mass: 0.35, com: [0.0, 0.0, -0.02], max_effort: 12.0, max_speed: DEG360, limit: None, radius: 0.032 },
+    JointData {
+        name: "shoulder_pan",
+        mass: 2.0,
+        com: [0.0, -0.02, 0.0],
+        max_effort: 56.0,
+        max_speed: DEG180,
+        limit: Some(DEG360),
+        radius: 0.045,
+    },
+    JointData {
+        name: "shoulder_lift",
+        mass: 3.42,
+        com: [0.13, 0.0, 0.1157],
+        max_effort: 56.0,
+        max_speed: DEG180,
+        limit: Some(DEG360),
+        radius: 0.04,
+    },
+    JointData {
+        name: "elbow",
+        mass: 1.26,
+        com: [0.05, 0.0, 0.0238],
+        max_effort: 28.0,
+        max_speed: DEG180,
+        limit: Some(DEG180),
+        radius: 0.035,
+    },
+    JointData {
+        name: "wrist_1",
+        mass: 0.8,
+        com: [0.0, 0.0, 0.01],
+        max_effort: 12.0,
+        max_speed: DEG360,
+        limit: Some(DEG360),
+        radius: 0.032,
+    },
+    JointData {
+        name: "wrist_2",
+        mass: 0.8,
+        com: [0.0, 0.0, 0.01],
+        max_effort: 12.0,
+        max_speed: DEG360,
+        limit: Some(DEG360),
+        radius: 0.032,
+    },
+    JointData {
+        name: "wrist_3",
+        mass: 0.35,
+        com: [0.0, 0.0, -0.02],
+        max_effort: 12.0,
+        max_speed: DEG360,
+        limit: None,
+        radius: 0.032,
+    },
 ];
 
 /// Base mass, kg, and base cylinder radius, m.
@@ -95,9 +143,9 @@ pub fn jacobian(q: &[f64; 6]) -> Matrix6<f64> {
     let f = frames(q);
     let p = tcp_pose(q).translation.vector;
     let mut j = Matrix6::zeros();
-    for i in 0..6 {
-        let z = f[i].rotation * Vector3::z();
-        let o = f[i].translation.vector;
+    for (i, frame) in f.iter().take(6).enumerate() {
+        let z = frame.rotation * Vector3::z();
+        let o = frame.translation.vector;
         let lin = z.cross(&(p - o));
         j.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
         j.fixed_view_mut::<3, 1>(3, i).copy_from(&z);
@@ -110,10 +158,7 @@ pub fn jacobian(q: &[f64; 6]) -> Matrix6<f64> {
 pub fn dls_velocities(q: &[f64; 6], twist: &Vector6<f64>, lambda: f64) -> Vector6<f64> {
     let j = jacobian(q);
     let jjt = j * j.transpose() + Matrix6::identity() * (lambda * lambda);
-    let y = jjt
-        .lu()
-        .solve(twist)
-        .unwrap_or_else(Vector6::zeros);
+    let y = jjt.lu().solve(twist).unwrap_or_else(Vector6::zeros);
     j.transpose() * y
 }
 

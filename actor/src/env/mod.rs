@@ -7,8 +7,7 @@ pub mod ur3;
 
 use common::{config::EnvConfig, Task};
 
-/// The most reward terms a task reports (Pick-and-Drag has six).
-pub const MAX_TERMS: usize = 6;
+pub use common::transition::MAX_TERMS;
 
 /// Sizes and names that a learner or a replay buffer needs to know about an env.
 #[derive(Clone, Debug, PartialEq)]

@@ -14,8 +14,8 @@
 
 use super::kinematics::{self as kin, JOINTS, TCP_OFFSET};
 use super::{Env, EnvSpec, Failure, Observation, Outcome, Step, MAX_TERMS};
-use common::{config::EnvConfig, Rng, Task};
 use ::nalgebra::Isometry3;
+use common::{config::EnvConfig, Rng, Task};
 use rapier3d::prelude::*;
 use std::f32::consts::PI;
 
@@ -294,7 +294,9 @@ impl Scene {
         );
         let stick = layout.stick.map(|(p, yaw)| {
             world.insert(
-                RigidBodyBuilder::dynamic().pose(yaw_pose(p, yaw)).can_sleep(false),
+                RigidBodyBuilder::dynamic()
+                    .pose(yaw_pose(p, yaw))
+                    .can_sleep(false),
                 ColliderBuilder::cuboid(STICK_HALF[0], STICK_HALF[1], STICK_HALF[2])
                     .mass(STICK_MASS)
                     .friction(GRIP_FRICTION)
@@ -414,7 +416,13 @@ impl Scene {
                 .contacts_enabled(false)
                 .limits(JointAxis::LinX, [FINGER_CLOSED, FINGER_OPEN])
                 .motor_max_force(JointAxis::LinX, cfg.finger_force)
-                .set_motor(JointAxis::LinX, FINGER_OPEN, 0.0, FINGER_STIFFNESS, FINGER_DAMPING);
+                .set_motor(
+                    JointAxis::LinX,
+                    FINGER_OPEN,
+                    0.0,
+                    FINGER_STIFFNESS,
+                    FINGER_DAMPING,
+                );
             let h = world
                 .insert_multibody_joint(flange, body, joint.build())
                 .expect("a finger attaches to the flange");
@@ -499,15 +507,17 @@ impl Scene {
             }
         }
         self.world.detect_collisions(&(), &());
-        for i in 0..6 {
-            self.reference[i] = q[i] as f32;
-        }
+        self.reference = q.map(|x| x as f32);
         self.set_arm_motors(&[0.0; 6]);
     }
 
     /// Arm joint angles and velocities, and finger joint positions and velocities.
     pub fn joints(&self) -> ([f32; 6], [f32; 6], [f32; 2], [f32; 2]) {
-        let (mb, _) = self.world.multibody_joints.get(self.root_joint).expect("arm");
+        let (mb, _) = self
+            .world
+            .multibody_joints
+            .get(self.root_joint)
+            .expect("arm");
         let mut q = [0.0; 6];
         let mut qd = [0.0; 6];
         for (i, &link) in self.arm_links.iter().enumerate() {
@@ -555,7 +565,13 @@ impl Scene {
             .expect("arm");
         for &link in &self.finger_links {
             let joint = &mut mb.link_mut(link).expect("link").joint.data;
-            joint.set_motor(JointAxis::LinX, target, 0.0, FINGER_STIFFNESS, FINGER_DAMPING);
+            joint.set_motor(
+                JointAxis::LinX,
+                target,
+                0.0,
+                FINGER_STIFFNESS,
+                FINGER_DAMPING,
+            );
         }
     }
 
@@ -837,7 +853,9 @@ impl Ur3Env {
         state.extend_from_slice(&q);
         state.extend_from_slice(&qd);
         let flange = &b[s.link_bodies[6]];
-        let tcp = flange.position().transform_point(Vector::new(0.0, 0.0, TCP_OFFSET as f32));
+        let tcp = flange
+            .position()
+            .transform_point(Vector::new(0.0, 0.0, TCP_OFFSET as f32));
         state.extend_from_slice(&tcp.to_array());
         state.extend_from_slice(&flange.rotation().to_array());
         state.extend_from_slice(&flange.velocity_at_point(tcp).to_array());
@@ -881,12 +899,19 @@ impl Env for Ur3Env {
         for i in 0..6 {
             velocity[i] = action[i].clamp(-1.0, 1.0) * JOINTS[i].max_speed as f32;
         }
-        self.scene.advance(&velocity, action[6] > 0.0, self.cfg.substeps);
+        self.scene
+            .advance(&velocity, action[6] > 0.0, self.cfg.substeps);
         self.t += 1;
         let f = self.scene.facts();
         self.history.observe(&f);
         let terms = reward_terms(self.spec.task, &f, self.t);
-        let outcome = outcome(self.spec.task, &f, &self.history, self.t, self.cfg.max_steps);
+        let outcome = outcome(
+            self.spec.task,
+            &f,
+            &self.history,
+            self.t,
+            self.cfg.max_steps,
+        );
         Step {
             obs: self.observe(&f),
             reward: terms.iter().sum(),
@@ -895,7 +920,6 @@ impl Env for Ur3Env {
         }
     }
 }
-
 
 #[cfg(test)]
 mod tests {
@@ -907,7 +931,10 @@ mod tests {
         let g = Vector::new(0.3, 0.0, 0.1);
         Facts {
             gripper: g,
-            pads: [g + Vector::new(0.0, 0.025, 0.0), g - Vector::new(0.0, 0.025, 0.0)],
+            pads: [
+                g + Vector::new(0.0, 0.025, 0.0),
+                g - Vector::new(0.0, 0.025, 0.0),
+            ],
             gripper_up: Vector::Z,
             cube: g,
             stick: Some(g + Vector::new(0.0, 0.2, 0.0)),
@@ -924,9 +951,15 @@ mod tests {
         let f = facts();
         let r = reward_terms(Task::PickAndLift, &f, 7);
         assert_eq!(r[0], 0.0, "reaching: gripper at the cube");
-        assert!((r[1] - 1.0).abs() < 1e-6, "fingers: cube centred between the pads");
+        assert!(
+            (r[1] - 1.0).abs() < 1e-6,
+            "fingers: cube centred between the pads"
+        );
         assert_eq!(r[2], 1.0, "grasping: both pads touch");
-        assert!((r[3] + 0.1).abs() < 1e-6, "moving: cube 10 cm from the target");
+        assert!(
+            (r[3] + 0.1).abs() < 1e-6,
+            "moving: cube 10 cm from the target"
+        );
         assert_eq!(r[4], 0.0, "no success yet");
         let mut g = f;
         g.cube_contacts = [true, false];
@@ -950,7 +983,10 @@ mod tests {
         f.stick_contacts = [true, true];
         let r = reward_terms(Task::PickAndDrag, &f, 3);
         assert!((r[0] + 0.2).abs() < 1e-6, "reaching the stick");
-        assert!((r[1] + 1.0).abs() < 1e-5, "pads both on one side of the stick");
+        assert!(
+            (r[1] + 1.0).abs() < 1e-5,
+            "pads both on one side of the stick"
+        );
         assert_eq!(r[2], 1.0, "grasping the stick");
         assert!((r[3] + 0.2).abs() < 1e-6, "moving: stick to cube");
         assert!((r[4] + 0.1).abs() < 1e-6, "moving: cube to target");
@@ -977,8 +1013,14 @@ mod tests {
         d(z[2], 0.1);
         d(z[3], (0.2f32 * 0.2 + 0.1 * 0.1).sqrt());
         assert_eq!(z[4], 0.0, "the stick is not grasped");
-        assert!(gripper_alignment(Vector::X).abs() < 1e-6, "horizontal approach axis");
-        assert!((gripper_alignment(-Vector::Z) + 1.0).abs() < 1e-6, "pointing up");
+        assert!(
+            gripper_alignment(Vector::X).abs() < 1e-6,
+            "horizontal approach axis"
+        );
+        assert!(
+            (gripper_alignment(-Vector::Z) + 1.0).abs() < 1e-6,
+            "pointing up"
+        );
     }
 
     #[test]
@@ -993,7 +1035,11 @@ mod tests {
         assert_eq!(lift(&f, &h, 100), Outcome::TimeOut);
         assert!(Outcome::TimeOut.is_truncated() && !Outcome::TimeOut.is_terminal());
         f.cube_in_target = true;
-        assert_eq!(lift(&f, &h, 100), Outcome::Success, "success wins over the time-out");
+        assert_eq!(
+            lift(&f, &h, 100),
+            Outcome::Success,
+            "success wins over the time-out"
+        );
         assert!(Outcome::Success.is_terminal());
         let mut f = facts();
         f.cube.z = -FALL_DEPTH - 0.01;
@@ -1005,7 +1051,11 @@ mod tests {
         f.cube_contacts = [false, false];
         assert_eq!(lift(&f, &h, 5), Outcome::Failure(Failure::CubePushed));
         f.cube.x = h.cube_start.x + PUSH_LIMIT - 0.005;
-        assert_eq!(lift(&f, &h, 5), Outcome::Running, "small nudges are allowed");
+        assert_eq!(
+            lift(&f, &h, 5),
+            Outcome::Running,
+            "small nudges are allowed"
+        );
         // Pick-and-Drag: a stick on the table is only dropped after it was lifted.
         let drag = |f: &Facts, h: &History| outcome(Task::PickAndDrag, f, h, 5, 100);
         let f = facts();
@@ -1019,6 +1069,10 @@ mod tests {
         assert_eq!(drag(&f, &h2), Outcome::Failure(Failure::StickDropped));
         let mut f = facts();
         f.cube.x += 0.2;
-        assert_eq!(drag(&f, &h), Outcome::Running, "pushing the cube is the Drag task");
+        assert_eq!(
+            drag(&f, &h),
+            Outcome::Running,
+            "pushing the cube is the Drag task"
+        );
     }
 }

@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# Set up the machine (deploy/bootstrap.sh), then check formatting and run every test of
+# the workspace in release. Extra arguments go to `cargo test` (e.g. a test name filter).
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+"$root/deploy/bootstrap.sh"
+cd "$root"
+cargo fmt --all -- --check
+cargo test --release --workspace --locked "$@"

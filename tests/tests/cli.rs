@@ -1,0 +1,155 @@
+//! The binaries as a user runs them: JSON reports, and bad input answered with exit code
+//! 2 and a message naming the file, the key and what was expected.
+
+use std::time::Duration;
+use tests::{bin, run, texts};
+
+const LIMIT: Duration = Duration::from_secs(120);
+
+fn json(stdout: &str) -> serde_json::Value {
+    serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("not JSON ({e}): {stdout}"))
+}
+
+#[test]
+fn expert_prints_one_json_report() {
+    let mut c = bin("actor");
+    c.args([
+        "expert",
+        "--task",
+        "pick-and-lift",
+        "--episodes",
+        "3",
+        "--json",
+    ]);
+    let out = run(c, LIMIT);
+    let (stdout, stderr) = texts(&out);
+    assert!(out.status.success(), "{stderr}");
+    let v = json(&stdout);
+    for key in ["success_rate", "mean_return", "mean_length"] {
+        assert!(v[key].is_number(), "{key} in {v}");
+    }
+    for term in ["reaching", "fingers", "grasping", "moving", "success"] {
+        assert!(v["mean_terms"][term].is_number(), "term {term} in {v}");
+    }
+    assert!(v["success_rate"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn bench_env_prints_steps_per_second() {
+    for task in ["pick-and-lift", "pick-and-drag", "pendulum"] {
+        let mut c = bin("actor");
+        c.args(["bench-env", "--task", task, "--steps", "300", "--json"]);
+        let out = run(c, LIMIT);
+        let (stdout, stderr) = texts(&out);
+        assert!(out.status.success(), "{stderr}");
+        let v = json(&stdout);
+        assert!(v["steps_per_s"].as_f64().unwrap() > 0.0, "{v}");
+        assert!(v["substeps"].as_u64().unwrap() >= 1 && v["sim_time_per_step"].is_number());
+    }
+}
+
+#[test]
+fn render_writes_pngs() {
+    let dir = std::env::temp_dir().join(format!("render-test-{}", std::process::id()));
+    let mut c = bin("actor");
+    c.args([
+        "render",
+        "--task",
+        "pick-and-drag",
+        "--every",
+        "20",
+        "--out",
+    ])
+    .arg(&dir);
+    let out = run(c, LIMIT);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    for name in ["pick-and-drag-state.png", "pick-and-drag-episode.png"] {
+        let bytes = std::fs::read(dir.join(name)).expect(name);
+        assert_eq!(&bytes[1..4], b"PNG", "{name} is a PNG");
+        assert!(bytes.len() > 5_000, "{name} has content");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Runs `actor expert` with `args`, expects exit code 2 and every `needle` in stderr.
+fn rejected(args: &[&str], needles: &[&str]) {
+    let mut c = bin("actor");
+    c.args(["expert", "--episodes", "1"]).args(args);
+    let out = run(c, LIMIT);
+    let (stdout, stderr) = texts(&out);
+    assert_eq!(out.status.code(), Some(2), "args {args:?}: {stderr}");
+    assert!(stdout.is_empty(), "nothing ran: {stdout}");
+    for n in needles {
+        assert!(stderr.contains(n), "{n:?} missing from: {stderr}");
+    }
+}
+
+#[test]
+fn bad_input_exits_2_with_file_key_and_expectation() {
+    let dir = std::env::temp_dir().join(format!("bad-config-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.display().to_string()
+    };
+    let unknown = write("unknown.toml", "[env]\nsubstep = 8\n");
+    rejected(&["--config", &unknown], &[&unknown, "substep", "substeps"]);
+    let wrong = write("wrong.toml", "[env]\nmax_steps = \"long\"\n");
+    rejected(&["--config", &wrong], &[&wrong, "env.max_steps", "u32"]);
+    let range = write("range.toml", "[env]\nsolver_iterations = 0\n");
+    rejected(
+        &["--config", &range],
+        &[&range, "env.solver_iterations", "1..=100"],
+    );
+    let broken = write("broken.toml", "[env\n");
+    rejected(&["--config", &broken], &[&broken, "TOML"]);
+    rejected(
+        &["--config", "/no/such/file.toml"],
+        &["/no/such/file.toml", "cannot read"],
+    );
+    rejected(
+        &["--set", "env.control_dt=-1"],
+        &["env.control_dt", "positive"],
+    );
+    rejected(&["--set", "nonsense"], &["KEY=VALUE"]);
+    rejected(&["--task", "pendulum"], &["run.task", "pick-and-lift"]);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn shipped_configs_load() {
+    let root = tests::workspace_root().join("configs");
+    let mut n = 0;
+    for task in std::fs::read_dir(&root).unwrap() {
+        let task = task.unwrap().path();
+        if !task.is_dir() {
+            continue;
+        }
+        for f in std::fs::read_dir(&task).unwrap() {
+            let f = f.unwrap().path();
+            if f.extension().is_some_and(|e| e == "toml") {
+                let mut c = bin("actor");
+                c.args(["bench-env", "--steps", "1", "--json", "--config"])
+                    .arg(&f);
+                let out = run(c, LIMIT);
+                assert!(out.status.success(), "{}: {}", f.display(), texts(&out).1);
+                n += 1;
+            }
+        }
+    }
+    assert!(n >= 2, "found {n} configs");
+}
+
+#[test]
+fn learner_runs_on_the_bootstrapped_libtorch() {
+    let mut c = bin("learner");
+    c.args(["info", "--json"]);
+    // Plain environment: the rpath must find libtorch without LD_LIBRARY_PATH.
+    c.env_remove("LD_LIBRARY_PATH");
+    let out = run(c, LIMIT);
+    let (stdout, stderr) = texts(&out);
+    assert!(out.status.success(), "{stderr}");
+    let v = json(&stdout);
+    assert!(v["matmul_error"].as_f64().unwrap() < 1e-4, "{v}");
+}
