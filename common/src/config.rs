@@ -36,6 +36,12 @@ impl Task {
 pub struct Config {
     pub run: RunConfig,
     pub env: EnvConfig,
+    pub algo: AlgoConfig,
+    pub network: NetworkConfig,
+    pub replay: ReplayConfig,
+    pub ebe: EbeConfig,
+    pub diayn: DiaynConfig,
+    pub train: TrainConfig,
 }
 
 /// What to run and with which master seed.
@@ -83,6 +89,276 @@ impl Default for EnvConfig {
             substeps: 4,
             solver_iterations: 4,
             finger_force: 5.0,
+        }
+    }
+}
+
+/// The learning methods (`../shared/spec/algorithms.md`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// SAC v2 with automatic temperature; policy input s.
+    Sac,
+    /// SAC on (s, z) (appendix D.4).
+    SacZ,
+    /// SAC with DIAYN's continuous skills and pseudo-reward; input (s, k).
+    Diayn,
+    /// DIAYN on (s, z, k).
+    DiaynZ,
+    /// EBE-AC: pi_s(a|s) deployed, pi_z(a|s,z) explores with a bounded information bonus.
+    EbeAc,
+    /// EBE-AC with DIAYN skills for both policies.
+    EbeAcDiayn,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Sac => "sac",
+            Method::SacZ => "sac_z",
+            Method::Diayn => "diayn",
+            Method::DiaynZ => "diayn_z",
+            Method::EbeAc => "ebe_ac",
+            Method::EbeAcDiayn => "ebe_ac_diayn",
+        }
+    }
+    /// Whether the (deployed) policy sees the heuristic z.
+    pub fn plain_policy_sees_z(self) -> bool {
+        matches!(self, Method::SacZ | Method::DiaynZ)
+    }
+    /// Whether DIAYN skills and the discriminator are used.
+    pub fn uses_skills(self) -> bool {
+        matches!(self, Method::Diayn | Method::DiaynZ | Method::EbeAcDiayn)
+    }
+    /// Whether there is a second policy pi_z (EBE-AC).
+    pub fn is_ebe(self) -> bool {
+        matches!(self, Method::EbeAc | Method::EbeAcDiayn)
+    }
+}
+
+/// The SAC core shared by every method (Table 1 of the paper).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AlgoConfig {
+    pub method: Method,
+    pub gamma: f64,
+    /// Polyak coefficient of the target critics.
+    pub tau: f64,
+    /// Adam learning rate of every network and log-temperature.
+    pub lr: f64,
+    pub batch_size: usize,
+    /// Gradient steps after every episode end.
+    pub gradient_steps: u32,
+    /// Updates start once replay holds this many transitions (R: one batch).
+    pub min_replay: usize,
+    /// Entropy target of the temperature; `None` means -|A| (SAC v2).
+    pub target_entropy: Option<f64>,
+    /// Initial log-temperature (0: temperature 1, as CleanRL and SB3).
+    pub init_log_temperature: f64,
+}
+
+impl Default for AlgoConfig {
+    fn default() -> Self {
+        Self {
+            method: Method::Sac,
+            gamma: 0.99,
+            tau: 0.005,
+            lr: 3e-4,
+            batch_size: 256,
+            gradient_steps: 50,
+            min_replay: 256,
+            target_entropy: None,
+            init_log_temperature: 0.0,
+        }
+    }
+}
+
+/// Hidden widths of the networks (appendix B.1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NetworkConfig {
+    pub actor_hidden: Vec<usize>,
+    pub critic_hidden: Vec<usize>,
+    pub discriminator_hidden: Vec<usize>,
+}
+
+impl Default for NetworkConfig {
+    fn default() -> Self {
+        Self {
+            actor_hidden: vec![64, 64],
+            critic_hidden: vec![64],
+            discriminator_hidden: vec![64],
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReplayConfig {
+    /// FIFO capacity in transitions (paper: 1000).
+    pub capacity: usize,
+}
+
+impl Default for ReplayConfig {
+    fn default() -> Self {
+        Self { capacity: 1000 }
+    }
+}
+
+/// EBE-AC's probability of acting with pi_z: one value, or a list spread evenly over
+/// training ("multiple epsilon", appendix D.5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Epsilon {
+    Constant(f64),
+    Schedule(Vec<f64>),
+}
+
+impl Epsilon {
+    /// The value in force after `fraction` (0..1) of the training steps.
+    pub fn at(&self, fraction: f64) -> f64 {
+        match self {
+            Epsilon::Constant(e) => *e,
+            Epsilon::Schedule(v) => {
+                let i = (fraction.clamp(0.0, 1.0) * v.len() as f64) as usize;
+                v[i.min(v.len() - 1)]
+            }
+        }
+    }
+    fn values(&self) -> Vec<f64> {
+        match self {
+            Epsilon::Constant(e) => vec![*e],
+            Epsilon::Schedule(v) => v.clone(),
+        }
+    }
+}
+
+/// When EBE-AC picks pi_s or pi_z.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Selection {
+    Episode,
+    Step,
+}
+
+/// How EBE-AC's information bonus i(s, a) is estimated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MiEstimator {
+    /// log pi_z - log((1-eps) pi_s + eps pi_z): bounded by -log eps.
+    Mixture,
+    /// log pi_z - log pi_s.
+    Kl,
+}
+
+/// A temperature that is learned ("auto") or fixed to a number.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "NumberOrWord", into = "NumberOrWord")]
+pub enum TemperatureSetting {
+    Auto,
+    Fixed(f64),
+}
+
+/// How a [`TemperatureSetting`] is written in TOML.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum NumberOrWord {
+    Number(f64),
+    Word(String),
+}
+
+impl TryFrom<NumberOrWord> for TemperatureSetting {
+    type Error = String;
+    fn try_from(v: NumberOrWord) -> Result<Self, String> {
+        match v {
+            NumberOrWord::Number(x) => Ok(TemperatureSetting::Fixed(x)),
+            NumberOrWord::Word(w) if w == "auto" => Ok(TemperatureSetting::Auto),
+            NumberOrWord::Word(w) => Err(format!("expected \"auto\" or a number, got {w:?}")),
+        }
+    }
+}
+
+impl From<TemperatureSetting> for NumberOrWord {
+    fn from(t: TemperatureSetting) -> Self {
+        match t {
+            TemperatureSetting::Auto => NumberOrWord::Word("auto".into()),
+            TemperatureSetting::Fixed(x) => NumberOrWord::Number(x),
+        }
+    }
+}
+
+/// EBE-AC knobs (all (R) but epsilon, see algorithms.md).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EbeConfig {
+    pub epsilon: Epsilon,
+    pub selection: Selection,
+    /// beta, the weight of the information bonus.
+    pub mi_weight: f64,
+    pub mi_estimator: MiEstimator,
+    /// w_z: "auto" (Lagrange multiplier of the entropy bound) or a fixed number (0: ablation).
+    pub w_z: TemperatureSetting,
+}
+
+impl Default for EbeConfig {
+    fn default() -> Self {
+        Self {
+            epsilon: Epsilon::Constant(0.1),
+            selection: Selection::Episode,
+            mi_weight: 1.0,
+            mi_estimator: MiEstimator::Mixture,
+            w_z: TemperatureSetting::Auto,
+        }
+    }
+}
+
+/// DIAYN knobs (appendix B.1.3; (R) where marked).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DiaynConfig {
+    /// L, the skill dimension (paper: 5; at most `transition::SKILL_DIM`).
+    pub skill_dim: usize,
+    /// lambda_D: weight of the pseudo-reward added to r (R: 0.1).
+    pub reward_scale: f64,
+    /// Clamp of the discriminator's log-std (R: [-5, 2]).
+    pub log_std_min: f64,
+    pub log_std_max: f64,
+}
+
+impl Default for DiaynConfig {
+    fn default() -> Self {
+        Self {
+            skill_dim: crate::transition::SKILL_DIM,
+            reward_scale: 0.1,
+            log_std_min: -5.0,
+            log_std_max: 2.0,
+        }
+    }
+}
+
+/// The training run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Env steps of the whole run (paper: 1e6).
+    pub total_env_steps: u64,
+    /// libtorch intra-op threads of the learner.
+    pub threads: usize,
+    /// Where run directories are created.
+    pub runs_dir: String,
+    /// Evaluate the deployed policy every this many episodes (0: never), for this many episodes.
+    pub eval_every: u32,
+    pub eval_episodes: u32,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            total_env_steps: 1_000_000,
+            threads: 1,
+            runs_dir: "runs".to_string(),
+            eval_every: 0,
+            eval_episodes: 10,
         }
     }
 }
@@ -174,6 +450,112 @@ impl Config {
             e.finger_force > 0.0 && e.finger_force.is_finite(),
             "env.finger_force",
             "a positive force in N",
+        )?;
+        let a = &self.algo;
+        check(
+            (0.0..1.0).contains(&a.gamma),
+            "algo.gamma",
+            "a number in [0, 1)",
+        )?;
+        check(
+            a.tau > 0.0 && a.tau <= 1.0,
+            "algo.tau",
+            "a number in (0, 1]",
+        )?;
+        check(
+            a.lr > 0.0 && a.lr.is_finite(),
+            "algo.lr",
+            "a positive number",
+        )?;
+        check(a.batch_size >= 1, "algo.batch_size", "an integer >= 1")?;
+        check(
+            a.batch_size <= self.replay.capacity,
+            "algo.batch_size",
+            &format!("at most replay.capacity = {}", self.replay.capacity),
+        )?;
+        check(
+            a.min_replay >= 1 && a.min_replay <= self.replay.capacity,
+            "algo.min_replay",
+            &format!(
+                "an integer in 1..={} (replay.capacity)",
+                self.replay.capacity
+            ),
+        )?;
+        check(
+            a.init_log_temperature.is_finite(),
+            "algo.init_log_temperature",
+            "a finite number",
+        )?;
+        check(
+            self.replay.capacity >= 1,
+            "replay.capacity",
+            "an integer >= 1",
+        )?;
+        let n = &self.network;
+        let widths = |v: &Vec<usize>| !v.is_empty() && v.iter().all(|&w| (1..=4096).contains(&w));
+        check(
+            widths(&n.actor_hidden),
+            "network.actor_hidden",
+            "a non-empty list of widths in 1..=4096",
+        )?;
+        check(
+            widths(&n.critic_hidden),
+            "network.critic_hidden",
+            "a non-empty list of widths in 1..=4096",
+        )?;
+        check(
+            widths(&n.discriminator_hidden),
+            "network.discriminator_hidden",
+            "a non-empty list of widths in 1..=4096",
+        )?;
+        let eps = self.ebe.epsilon.values();
+        check(
+            !eps.is_empty() && eps.iter().all(|&e| e > 0.0 && e < 1.0),
+            "ebe.epsilon",
+            "a number in (0, 1) or a non-empty list of them",
+        )?;
+        check(
+            self.ebe.mi_weight.is_finite(),
+            "ebe.mi_weight",
+            "a finite number",
+        )?;
+        if let TemperatureSetting::Fixed(w) = self.ebe.w_z {
+            check(
+                w >= 0.0 && w.is_finite(),
+                "ebe.w_z",
+                "\"auto\" or a number >= 0",
+            )?;
+        }
+        let d = &self.diayn;
+        check(
+            (1..=crate::transition::SKILL_DIM).contains(&d.skill_dim),
+            "diayn.skill_dim",
+            &format!("an integer in 1..={}", crate::transition::SKILL_DIM),
+        )?;
+        check(
+            d.reward_scale.is_finite(),
+            "diayn.reward_scale",
+            "a finite number",
+        )?;
+        check(
+            d.log_std_min < d.log_std_max,
+            "diayn.log_std_min",
+            "less than diayn.log_std_max",
+        )?;
+        check(
+            self.train.total_env_steps >= 1,
+            "train.total_env_steps",
+            "an integer >= 1",
+        )?;
+        check(
+            (1..=64).contains(&self.train.threads),
+            "train.threads",
+            "an integer in 1..=64",
+        )?;
+        check(
+            self.train.eval_every == 0 || self.train.eval_episodes >= 1,
+            "train.eval_episodes",
+            "an integer >= 1 when train.eval_every > 0",
         )
     }
 
@@ -305,6 +687,23 @@ mod tests {
             msg.contains("env.substeps") && msg.contains("1..=1000"),
             "{msg}"
         );
+        for (set, key, want) in [
+            ("ebe.epsilon=1.5", "ebe.epsilon", "(0, 1)"),
+            ("ebe.epsilon=[0.1, 0]", "ebe.epsilon", "(0, 1)"),
+            (
+                "algo.batch_size=2000",
+                "algo.batch_size",
+                "replay.capacity = 1000",
+            ),
+            ("ebe.w_z=\"sometimes\"", "ebe.w_z", "\"auto\" or a number"),
+            ("algo.method=\"ppo\"", "algo.method", "ebe_ac"),
+        ] {
+            let msg = Config::load(None, &[set.into()]).unwrap_err().to_string();
+            assert!(msg.contains(key) && msg.contains(want), "{set}: {msg}");
+        }
+        let c = Config::load(None, &["ebe.w_z=0".into(), "ebe.epsilon=[0.1, 0.2]".into()]).unwrap();
+        assert_eq!(c.ebe.w_z, TemperatureSetting::Fixed(0.0));
+        assert_eq!((c.ebe.epsilon.at(0.2), c.ebe.epsilon.at(0.7)), (0.1, 0.2));
         let msg = Config::load(None, &["run.task=juggle".into()])
             .unwrap_err()
             .to_string();

@@ -1,11 +1,12 @@
 //! Shared by every process of the system: the run configuration, the seeded RNG, the
 //! command-line plumbing (config flags, exit codes) and logging.
 //!
-//! Later steps add the IPC message types and the pure-Rust policy forward pass here, so
-//! that actors never link libtorch.
+//! It also holds the transition record and the pure-Rust policy forward pass, so that
+//! actors never link libtorch.
 
 pub mod cli;
 pub mod config;
+pub mod policy;
 pub mod rng;
 pub mod telemetry;
 pub mod transition;

@@ -1,8 +1,12 @@
-//! The learner: networks and losses of SAC / DIAYN / EBE-AC in tch (libtorch), the
-//! 50-step update loop and the weight broadcast (Steps 2 and 3).
-//!
-//! For now it holds the libtorch check that `learner info` runs: it proves that the
-//! bootstrapped libtorch links, loads through the rpath and computes correctly.
+//! The learner: networks and losses of SAC / DIAYN / EBE-AC in tch (libtorch), one file
+//! per method in `methods/`, sharing the networks (`nets`), Adam and temperatures
+//! (`optim`) and one SAC agent's update (`sac`). The algorithm code never touches IPC;
+//! the runtime (`train_local`, later the distributed learner) never touches loss math.
 
+pub mod batch;
 pub mod cli;
+pub mod methods;
+pub mod nets;
+pub mod optim;
+pub mod sac;
 pub mod torch_check;

@@ -1,0 +1,224 @@
+//! The acting policy in plain Rust: the tanh-squashed Gaussian MLP that the learner trains
+//! in libtorch, evaluated on a flat f32 weight array, so that actors never link libtorch.
+//!
+//! Weight layout (version 1): for each linear layer in order, its weight as `[out][in]`
+//! row-major (PyTorch's `nn.Linear` layout), then its bias `[out]`. Layer sizes are
+//! `input -> hidden... -> 2 * action`; ReLU after every layer but the last; the last
+//! layer's outputs are the mean (first `action`) and the log-std (next `action`, clamped
+//! to [`LOG_STD_MIN`, `LOG_STD_MAX`]). The action is `tanh(mean + exp(log_std) * eps)`,
+//! or `tanh(mean)` when acting deterministically. [`PolicyLayout::hash`] identifies the
+//! layout so that weights are never applied to a network of another shape.
+
+use crate::Rng;
+
+/// Clamp of the policy's log-std (SAC v2's usual [-20, 2]).
+pub const LOG_STD_MIN: f32 = -20.0;
+pub const LOG_STD_MAX: f32 = 2.0;
+
+/// What a policy sees, concatenated in this order: the state s, then the heuristic z
+/// (if `z`), then the DIAYN skill k (if `skill`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Inputs {
+    pub z: bool,
+    pub skill: bool,
+}
+
+impl Inputs {
+    /// The policies a method acts with, deployed one first (EBE-AC: pi_s, then pi_z).
+    pub fn of(method: crate::config::Method) -> Vec<Inputs> {
+        let skill = method.uses_skills();
+        let plain = Inputs {
+            z: method.plain_policy_sees_z(),
+            skill,
+        };
+        if method.is_ebe() {
+            vec![plain, Inputs { z: true, skill }]
+        } else {
+            vec![plain]
+        }
+    }
+
+    pub fn size(&self, state: usize, z: usize, skill: usize) -> usize {
+        state + if self.z { z } else { 0 } + if self.skill { skill } else { 0 }
+    }
+
+    /// Writes (s[, z][, k]) into `out` (cleared first).
+    pub fn build(&self, s: &[f32], z: &[f32], k: &[f32], out: &mut Vec<f32>) {
+        out.clear();
+        out.extend_from_slice(s);
+        if self.z {
+            out.extend_from_slice(z);
+        }
+        if self.skill {
+            out.extend_from_slice(k);
+        }
+    }
+}
+
+/// The shape of a policy network.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct PolicyLayout {
+    pub input: usize,
+    pub hidden: Vec<usize>,
+    pub action: usize,
+}
+
+impl PolicyLayout {
+    /// Layer widths from input to output (`2 * action` outputs).
+    pub fn sizes(&self) -> Vec<usize> {
+        let mut v = Vec::with_capacity(self.hidden.len() + 2);
+        v.push(self.input);
+        v.extend_from_slice(&self.hidden);
+        v.push(2 * self.action);
+        v
+    }
+
+    /// Number of f32 in the flat weight array.
+    pub fn param_count(&self) -> usize {
+        self.sizes().windows(2).map(|w| w[0] * w[1] + w[1]).sum()
+    }
+
+    /// FNV-1a of the layout version and the sizes.
+    pub fn hash(&self) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut eat = |x: u64| {
+            for b in x.to_le_bytes() {
+                h ^= b as u64;
+                h = h.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        };
+        eat(1); // layout version
+        for s in self.sizes() {
+            eat(s as u64);
+        }
+        h
+    }
+}
+
+/// Weights of the wrong size for a layout.
+#[derive(Debug, thiserror::Error)]
+#[error("policy weights: expected {expected} f32 for layout {layout:?}, got {got}")]
+pub struct WrongSize {
+    pub layout: PolicyLayout,
+    pub expected: usize,
+    pub got: usize,
+}
+
+/// A policy ready to act: layout, weights and scratch buffers.
+#[derive(Clone, Debug)]
+pub struct Policy {
+    layout: PolicyLayout,
+    weights: Vec<f32>,
+    a: Vec<f32>,
+    b: Vec<f32>,
+}
+
+impl Policy {
+    pub fn new(layout: PolicyLayout, weights: Vec<f32>) -> Result<Self, WrongSize> {
+        let expected = layout.param_count();
+        if weights.len() != expected {
+            return Err(WrongSize {
+                layout,
+                expected,
+                got: weights.len(),
+            });
+        }
+        let widest = layout.sizes().into_iter().max().unwrap_or(0);
+        Ok(Self {
+            layout,
+            weights,
+            a: vec![0.0; widest],
+            b: vec![0.0; widest],
+        })
+    }
+
+    pub fn layout(&self) -> &PolicyLayout {
+        &self.layout
+    }
+
+    pub fn weights(&self) -> &[f32] {
+        &self.weights
+    }
+
+    /// The network's raw outputs for `input`: mean then (clamped) log-std.
+    pub fn forward(&mut self, input: &[f32]) -> (&[f32], &[f32]) {
+        assert_eq!(input.len(), self.layout.input, "policy input size");
+        let sizes = self.layout.sizes();
+        let layers = sizes.len() - 1;
+        self.a[..input.len()].copy_from_slice(input);
+        let mut off = 0;
+        for l in 0..layers {
+            let (n_in, n_out) = (sizes[l], sizes[l + 1]);
+            let w = &self.weights[off..off + n_in * n_out];
+            let bias = &self.weights[off + n_in * n_out..off + n_in * n_out + n_out];
+            off += n_in * n_out + n_out;
+            let x = &self.a[..n_in];
+            for (o, out) in self.b[..n_out].iter_mut().enumerate() {
+                let row = &w[o * n_in..(o + 1) * n_in];
+                let mut acc = bias[o];
+                for (wi, xi) in row.iter().zip(x) {
+                    acc += wi * xi;
+                }
+                *out = if l + 1 < layers { acc.max(0.0) } else { acc };
+            }
+            std::mem::swap(&mut self.a, &mut self.b);
+        }
+        let act = self.layout.action;
+        for v in &mut self.a[act..2 * act] {
+            *v = v.clamp(LOG_STD_MIN, LOG_STD_MAX);
+        }
+        (&self.a[..act], &self.a[act..2 * act])
+    }
+
+    /// Writes the action for `input` into `out`: sampled with `noise`, or the
+    /// deterministic `tanh(mean)` when `noise` is `None`.
+    pub fn act(&mut self, input: &[f32], noise: Option<&mut Rng>, out: &mut [f32]) {
+        let act = self.layout.action;
+        let (mean, log_std) = self.forward(input);
+        match noise {
+            Some(rng) => {
+                for i in 0..act {
+                    let eps = rng.normal() as f32;
+                    out[i] = (mean[i] + log_std[i].exp() * eps).tanh();
+                }
+            }
+            None => {
+                for i in 0..act {
+                    out[i] = mean[i].tanh();
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hand_computed_forward() {
+        // 2 -> 2 -> 2 (action 1): W1 = I, b1 = (0, -5); W2 = [[1, 1], [0, 0]], b2 = (0, 9).
+        let layout = PolicyLayout {
+            input: 2,
+            hidden: vec![2],
+            action: 1,
+        };
+        assert_eq!(layout.param_count(), 12);
+        let w = vec![1.0, 0.0, 0.0, 1.0, 0.0, -5.0, 1.0, 1.0, 0.0, 0.0, 0.0, 9.0];
+        let mut p = Policy::new(layout.clone(), w).unwrap();
+        let (mean, log_std) = p.forward(&[2.0, 3.0]);
+        assert_eq!(mean, &[2.0]); // relu(2) + relu(3 - 5)
+        assert_eq!(log_std, &[LOG_STD_MAX]); // 9 clamped
+        let mut a = [0.0];
+        p.act(&[2.0, 3.0], None, &mut a);
+        assert_eq!(a[0], 2.0f32.tanh());
+        p.act(&[2.0, 3.0], Some(&mut Rng::new(1)), &mut a);
+        assert!(a[0] > -1.0 && a[0] < 1.0);
+        assert!(Policy::new(layout.clone(), vec![0.0; 3]).is_err());
+        let other = PolicyLayout {
+            input: 3,
+            ..layout.clone()
+        };
+        assert_ne!(layout.hash(), other.hash());
+    }
+}

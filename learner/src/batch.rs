@@ -1,0 +1,64 @@
+//! A sampled batch of transitions as tensors.
+
+use common::Transition;
+use tch::Tensor;
+
+/// The sizes of a task's vectors (the used prefix of each `Transition` array).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Dims {
+    pub state: usize,
+    pub z: usize,
+    pub action: usize,
+    /// DIAYN's skill dimension L (0 when the method has no skills).
+    pub skill: usize,
+}
+
+/// Row-major `[B, dim]` tensors of a batch; `reward` and `not_done` are `[B, 1]`.
+pub struct Batch {
+    pub s: Tensor,
+    pub s2: Tensor,
+    pub a: Tensor,
+    pub reward: Tensor,
+    /// 0 for terminal transitions (success, failure), 1 otherwise (time-outs bootstrap).
+    pub not_done: Tensor,
+    pub z: Tensor,
+    pub z2: Tensor,
+    pub k: Tensor,
+}
+
+fn gather(ts: &[Transition], dim: usize, field: impl Fn(&Transition) -> &[f32]) -> Tensor {
+    let mut v = Vec::with_capacity(ts.len() * dim);
+    for t in ts {
+        v.extend_from_slice(&field(t)[..dim]);
+    }
+    Tensor::from_slice(&v).view([ts.len() as i64, dim as i64])
+}
+
+impl Batch {
+    pub fn new(ts: &[Transition], d: &Dims) -> Batch {
+        Batch {
+            s: gather(ts, d.state, |t| &t.state),
+            s2: gather(ts, d.state, |t| &t.next_state),
+            a: gather(ts, d.action, |t| &t.action),
+            reward: gather(ts, 1, |t| std::slice::from_ref(&t.reward)),
+            not_done: Tensor::from_slice(
+                &ts.iter()
+                    .map(|t| if t.terminal { 0.0f32 } else { 1.0 })
+                    .collect::<Vec<_>>(),
+            )
+            .view([ts.len() as i64, 1]),
+            z: gather(ts, d.z, |t| &t.z),
+            z2: gather(ts, d.z, |t| &t.next_z),
+            k: gather(ts, d.skill, |t| &t.skill),
+        }
+    }
+}
+
+/// Concatenates input parts along the feature axis (e.g. (s, z, k)).
+pub fn input(parts: &[&Tensor]) -> Tensor {
+    if parts.len() == 1 {
+        parts[0].shallow_clone()
+    } else {
+        Tensor::cat(parts, 1)
+    }
+}

@@ -1,0 +1,339 @@
+//! EBE-AC (`../shared/spec/algorithms.md`): two SAC agents trained off-policy from one
+//! replay buffer.
+//!   pi_s(a | s)    -- plain SAC with temperature w_s; the deployed, evaluated policy.
+//!   pi_z(a | s, z) -- explores with the information bonus i(s, a) under an entropy bound.
+//! Actors act with pi_z with probability epsilon, so the behaviour policy is the mixture
+//! pi_b = (1 - eps) pi_s + eps pi_z, and the bonus is the pointwise mutual information
+//!   i(s, a) = log pi_z(a | s, z) - log pi_b(a | s)  <=  -log eps,
+//! with pi_s's parameters detached (gradients reach pi_z only). Estimator "kl":
+//! i = log pi_z - log pi_s. The tanh corrections of both log-densities are the same
+//! function of the pre-squash sample u, so i is computed from the Gaussian parts at u.
+//!
+//! One gradient step, on one batch for all parts:
+//!   1. SAC step of Q_s, pi_s, w_s.
+//!   2. Q_z: y = r + gamma (1 - d) (min_j Qbar_z^j(s', z', a') + beta i(s', a') - w_z log pi_z(a' | s', z')), a' ~ pi_z
+//!   3. pi_z: min  w_z log pi_z(a~) - beta i(s, a~) - min_j Q_z^j(s, z, a~)
+//!   4. w_z toward H(pi_z) >= -|A| (if "auto"; a fixed w_z = 0 is the D.5 ablation).
+//!   5. With DIAYN: r += lambda_D r_D for both agents, and a discriminator step.
+//!   6. Polyak averaging of both target critics.
+
+use super::diayn::Skills;
+use super::{agent_state, export, load_agent, temperature, ExportedPolicy, Learner, Stats};
+use crate::batch::{input, Batch, Dims};
+use crate::nets::gaussian_log_prob;
+use crate::sac::SacAgent;
+use common::config::{Config, Epsilon, MiEstimator, TemperatureSetting};
+use common::Rng;
+use std::collections::BTreeMap;
+use tch::{Kind, Tensor};
+
+pub struct EbeAc {
+    /// pi_s on s (and k with DIAYN).
+    plain: SacAgent,
+    /// pi_z on (s, z) (and k with DIAYN).
+    heur: SacAgent,
+    skills: Option<Skills>,
+    epsilon: Epsilon,
+    eps_now: f64,
+    beta: f64,
+    estimator: MiEstimator,
+}
+
+impl EbeAc {
+    pub fn new(cfg: &Config, d: Dims, rng: &mut Rng) -> Self {
+        let with_skills = cfg.algo.method.uses_skills();
+        let k = if with_skills { d.skill } else { 0 };
+        let w_s = temperature(cfg, TemperatureSetting::Auto, d.action);
+        let w_z = temperature(cfg, cfg.ebe.w_z, d.action);
+        let plain = SacAgent::new(d.state + k, d.action, &cfg.network, &cfg.algo, w_s, rng);
+        let heur = SacAgent::new(
+            d.state + d.z + k,
+            d.action,
+            &cfg.network,
+            &cfg.algo,
+            w_z,
+            rng,
+        );
+        Self {
+            plain,
+            heur,
+            skills: with_skills.then(|| Skills::new(cfg, d, rng)),
+            eps_now: cfg.ebe.epsilon.at(0.0),
+            epsilon: cfg.ebe.epsilon.clone(),
+            beta: cfg.ebe.mi_weight,
+            estimator: cfg.ebe.mi_estimator,
+        }
+    }
+}
+
+/// The information bonus i at pre-squash actions `u` drawn from pi_z, given log N_z(u)
+/// (carrying pi_z's gradient) and pi_s's inputs `x_s`; pi_s's parameters are detached.
+pub fn information(
+    plain: &SacAgent,
+    estimator: MiEstimator,
+    eps: f64,
+    x_s: &Tensor,
+    u: &Tensor,
+    log_n_z: &Tensor,
+) -> Tensor {
+    let params = plain.policy.net.params.detach();
+    let (mean, log_std) = plain.policy.distribution_with(&params, x_s);
+    let log_n_s = gaussian_log_prob(u, &mean, &log_std);
+    match estimator {
+        MiEstimator::Kl => log_n_z - log_n_s,
+        MiEstimator::Mixture => {
+            // log pi_b = logsumexp(log(1 - eps) + log pi_s, log eps + log pi_z)
+            let log_b = Tensor::cat(&[&log_n_s + (1.0 - eps).ln(), log_n_z + eps.ln()], 1)
+                .logsumexp(1, true);
+            log_n_z - log_b
+        }
+    }
+}
+
+impl Learner for EbeAc {
+    fn update(&mut self, b: &Batch) -> Stats {
+        let (x_s, x_s2, x_z, x_z2) = if self.skills.is_some() {
+            (
+                input(&[&b.s, &b.k]),
+                input(&[&b.s2, &b.k]),
+                input(&[&b.s, &b.z, &b.k]),
+                input(&[&b.s2, &b.z2, &b.k]),
+            )
+        } else {
+            (
+                b.s.shallow_clone(),
+                b.s2.shallow_clone(),
+                input(&[&b.s, &b.z]),
+                input(&[&b.s2, &b.z2]),
+            )
+        };
+        // 5. (first half) The reward both agents see.
+        let r_d = self.skills.as_ref().map(|sk| sk.pseudo_reward(b));
+        let reward = match (&self.skills, &r_d) {
+            (Some(sk), Some(r_d)) => sk.reward(b, r_d),
+            _ => b.reward.shallow_clone(),
+        };
+
+        // 1. SAC step of Q_s, pi_s, w_s.
+        let (v2_s, _) = self.plain.soft_target_value(&x_s2);
+        let y_s = self.plain.td_target(&reward, &b.not_done, &v2_s);
+        let (critic_loss, mean_q) = self.plain.update_critic(&x_s, &b.a, &y_s);
+        let (actor_loss, log_prob) = self.plain.update_policy(&x_s, |_| None);
+        self.plain.temperature.update(log_prob);
+
+        // 2. Q_z with the information bonus in its soft value.
+        let (plain, estimator, eps, beta) = (&self.plain, self.estimator, self.eps_now, self.beta);
+        let (v2_z, next) = self.heur.soft_target_value(&x_z2);
+        let i2 = tch::no_grad(|| {
+            information(
+                plain,
+                estimator,
+                eps,
+                &x_s2,
+                &next.u,
+                &next.gaussian_log_prob,
+            )
+        });
+        let y_z = self
+            .heur
+            .td_target(&reward, &b.not_done, &(v2_z + &i2 * beta));
+        let (critic_z_loss, mean_q_z) = self.heur.update_critic(&x_z, &b.a, &y_z);
+
+        // 3. pi_z maximizes Q_z + beta i - w_z log pi_z.
+        let mut mi = 0.0;
+        let (actor_z_loss, log_prob_z) = self.heur.update_policy(&x_z, |sample| {
+            let i = information(
+                plain,
+                estimator,
+                eps,
+                &x_s,
+                &sample.u,
+                &sample.gaussian_log_prob,
+            );
+            mi = i.mean(Kind::Float).double_value(&[]);
+            Some(i * beta)
+        });
+
+        // 4. w_z.
+        self.heur.temperature.update(log_prob_z);
+
+        // 5. (second half) The discriminator.
+        let disc_loss = self.skills.as_mut().map(|sk| sk.update(b));
+
+        // 6. Targets.
+        self.plain.update_target();
+        self.heur.update_target();
+
+        let mut stats = vec![
+            ("critic_loss", critic_loss),
+            ("actor_loss", actor_loss),
+            ("temperature", self.plain.temperature.value()),
+            ("mean_q", mean_q),
+            ("log_prob", log_prob),
+            ("critic_z_loss", critic_z_loss),
+            ("actor_z_loss", actor_z_loss),
+            ("temperature_z", self.heur.temperature.value()),
+            ("mean_q_z", mean_q_z),
+            ("log_prob_z", log_prob_z),
+            ("mi", mi),
+            ("epsilon", self.eps_now),
+        ];
+        if let (Some(l), Some(r_d)) = (disc_loss, r_d) {
+            stats.push(("disc_loss", l));
+            stats.push(("diayn_reward", r_d.mean(Kind::Float).double_value(&[])));
+        }
+        stats
+    }
+
+    fn policies(&self) -> Vec<ExportedPolicy> {
+        vec![export(&self.plain), export(&self.heur)]
+    }
+
+    fn state(&self) -> Vec<(String, Tensor)> {
+        let mut out = Vec::new();
+        agent_state("pi_s", &self.plain, &mut out);
+        agent_state("pi_z", &self.heur, &mut out);
+        if let Some(sk) = &self.skills {
+            sk.state(&mut out);
+        }
+        out
+    }
+
+    fn load(&mut self, state: &BTreeMap<String, Tensor>) -> anyhow::Result<()> {
+        load_agent("pi_s", &mut self.plain, state)?;
+        load_agent("pi_z", &mut self.heur, state)?;
+        match &mut self.skills {
+            Some(sk) => sk.load(state),
+            None => Ok(()),
+        }
+    }
+
+    fn set_progress(&mut self, fraction: f64) {
+        self.eps_now = self.epsilon.at(fraction);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use common::Transition;
+
+    fn ebe(estimator: MiEstimator) -> EbeAc {
+        let mut cfg = Config::default();
+        cfg.algo.method = common::config::Method::EbeAc;
+        cfg.ebe.mi_estimator = estimator;
+        let d = Dims {
+            state: 6,
+            z: 3,
+            action: 2,
+            skill: 0,
+        };
+        EbeAc::new(&cfg, d, &mut Rng::new(7))
+    }
+
+    #[test]
+    fn information_is_bounded_by_minus_log_epsilon() {
+        tch::manual_seed(1);
+        let e = ebe(MiEstimator::Mixture);
+        for eps in [0.05, 0.1, 0.5] {
+            let x_s = Tensor::randn([512, 6], (Kind::Float, tch::Device::Cpu)) * 3.0;
+            let x_z = Tensor::cat(
+                &[
+                    &x_s,
+                    &Tensor::randn([512, 3], (Kind::Float, tch::Device::Cpu)),
+                ],
+                1,
+            );
+            let s = e.heur.policy.sample(&x_z);
+            let i = information(
+                &e.plain,
+                MiEstimator::Mixture,
+                eps,
+                &x_s,
+                &s.u,
+                &s.gaussian_log_prob,
+            );
+            let max = i.max().double_value(&[]);
+            assert!(
+                max <= -eps.ln() + 1e-5,
+                "eps {eps}: max i {max} > {}",
+                -eps.ln()
+            );
+            // Random u far from pi_z's samples too.
+            let u = Tensor::randn([512, 2], (Kind::Float, tch::Device::Cpu)) * 5.0;
+            let (m, ls) = e.heur.policy.distribution(&x_z);
+            let lz = gaussian_log_prob(&u, &m, &ls);
+            let i = information(&e.plain, MiEstimator::Mixture, eps, &x_s, &u, &lz);
+            assert!(i.max().double_value(&[]) <= -eps.ln() + 1e-5);
+        }
+    }
+
+    #[test]
+    fn information_gradients_reach_pi_z_only() {
+        for estimator in [MiEstimator::Mixture, MiEstimator::Kl] {
+            let e = ebe(estimator);
+            let x_s = Tensor::randn([64, 6], (Kind::Float, tch::Device::Cpu));
+            let x_z = Tensor::cat(
+                &[
+                    &x_s,
+                    &Tensor::randn([64, 3], (Kind::Float, tch::Device::Cpu)),
+                ],
+                1,
+            );
+            let s = e.heur.policy.sample(&x_z);
+            let i = information(&e.plain, estimator, 0.1, &x_s, &s.u, &s.gaussian_log_prob);
+            i.sum(Kind::Float).backward();
+            let gz = e.heur.policy.net.params.grad();
+            assert!(
+                gz.defined() && gz.abs().sum(Kind::Float).double_value(&[]) > 0.0,
+                "{estimator:?}"
+            );
+            assert!(
+                !e.plain.policy.net.params.grad().defined(),
+                "pi_s got a gradient ({estimator:?})"
+            );
+        }
+    }
+
+    #[test]
+    fn an_update_gives_finite_stats_for_every_ebe_variant() {
+        for method in [
+            common::config::Method::EbeAc,
+            common::config::Method::EbeAcDiayn,
+        ] {
+            let mut cfg = Config::default();
+            cfg.algo.method = method;
+            let d = Dims {
+                state: 6,
+                z: 3,
+                action: 2,
+                skill: 5,
+            };
+            let mut e = EbeAc::new(&cfg, d, &mut Rng::new(7));
+            let mut rng = Rng::new(3);
+            let ts: Vec<Transition> = (0..32)
+                .map(|_| {
+                    let mut t = Transition::default();
+                    for v in t
+                        .state
+                        .iter_mut()
+                        .chain(&mut t.next_state)
+                        .chain(&mut t.skill)
+                    {
+                        *v = rng.normal() as f32;
+                    }
+                    t
+                })
+                .collect();
+            let stats = e.update(&Batch::new(&ts, &d));
+            assert!(stats.iter().all(|(_, v)| v.is_finite()), "{stats:?}");
+            let mi = stats.iter().find(|(k, _)| *k == "mi").unwrap().1;
+            assert!(mi <= -(0.1f64.ln()) + 1e-6);
+            assert_eq!(e.policies().len(), 2, "pi_s and pi_z are broadcast");
+            assert_eq!(
+                stats.iter().any(|(k, _)| *k == "disc_loss"),
+                method.uses_skills()
+            );
+        }
+    }
+}
