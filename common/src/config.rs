@@ -96,6 +96,7 @@ impl Default for EnvConfig {
 /// The learning methods (`../shared/spec/algorithms.md`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
+#[value(rename_all = "snake_case")]
 pub enum Method {
     /// SAC v2 with automatic temperature; policy input s.
     Sac,

@@ -8,6 +8,7 @@ pub mod cli;
 pub mod config;
 pub mod policy;
 pub mod rng;
+pub mod seeds;
 pub mod telemetry;
 pub mod transition;
 

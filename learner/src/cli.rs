@@ -1,6 +1,9 @@
-//! The `learner` command line.
+//! The `learner` command line: flags lower into one [`common::Config`].
 
+use crate::train_local;
 use clap::{Parser, Subcommand};
+use common::cli::ConfigArgs;
+use std::path::PathBuf;
 
 #[derive(Debug, Parser)]
 #[command(name = "learner", about = "SAC / DIAYN / EBE-AC learner (tch)")]
@@ -11,6 +14,39 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Train in one process (env + replay + learner, no IPC); writes runs/<run-id>/.
+    TrainLocal {
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// Name of the run directory (default: <task>-<method>-s<seed>-<time>).
+        #[arg(long)]
+        run_id: Option<String>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Evaluate a checkpoint's deployed policy deterministically (mean action).
+    Eval {
+        /// runs/<run-id>/checkpoint.safetensors (its config.toml is read beside it).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        #[arg(long, default_value_t = 20)]
+        episodes: u32,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Time gradient steps at batch 256 on one thread (Pick-and-Lift shapes).
+    BenchUpdate {
+        #[command(flatten)]
+        config: ConfigArgs,
+        #[arg(long, value_enum, default_value = "sac")]
+        method: common::config::Method,
+        #[arg(long, default_value_t = 1000)]
+        steps: u32,
+        #[arg(long, default_value_t = 50)]
+        warmup: u32,
+        #[arg(long)]
+        json: bool,
+    },
     /// Check the libtorch this binary runs on (links, loads, computes).
     Info {
         #[arg(long, default_value_t = 1)]
@@ -20,11 +56,55 @@ pub enum Command {
     },
 }
 
+fn print<T: serde::Serialize + std::fmt::Debug>(value: &T, json: bool) -> anyhow::Result<()> {
+    if json {
+        println!("{}", serde_json::to_string(value)?);
+    } else {
+        println!("{value:#?}");
+    }
+    Ok(())
+}
+
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::TrainLocal {
+            config,
+            run_id,
+            json,
+        } => {
+            let cfg = config.load()?;
+            let dir = train_local::create_run_dir(&cfg, run_id.as_deref())?;
+            tracing::info!(run_dir = %dir.display(), method = cfg.algo.method.name(), task = cfg.run.task.name(), "training");
+            let report = train_local::train_local(&cfg, &dir)?;
+            print(&report, json)?;
+        }
+        Command::Eval {
+            checkpoint,
+            episodes,
+            json,
+        } => {
+            let report = train_local::evaluate_checkpoint(&checkpoint, episodes)?;
+            print(&report, json)?;
+        }
+        Command::BenchUpdate {
+            config,
+            method,
+            steps,
+            warmup,
+            json,
+        } => {
+            let mut cfg = config.load()?;
+            cfg.algo.method = method;
+            let report = crate::bench::bench_update(&cfg, steps, warmup);
+            print(&report, json)?;
+        }
         Command::Info { threads, json } => {
             let info = crate::torch_check::torch_info(threads);
+            anyhow::ensure!(
+                info.matmul_error < 1e-4,
+                "libtorch computes wrong results: {info:?}"
+            );
             if json {
                 println!("{}", serde_json::to_string(&info)?);
             } else {
@@ -33,7 +113,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                     info.libtorch_lib, info.threads, info.has_mkl, info.cuda, info.matmul_error
                 );
             }
-            anyhow::ensure!(info.matmul_error < 1e-4, "libtorch computes wrong results");
         }
     }
     Ok(())

@@ -4,9 +4,13 @@
 //! the runtime (`train_local`, later the distributed learner) never touches loss math.
 
 pub mod batch;
+pub mod bench;
+pub mod checkpoint;
 pub mod cli;
 pub mod methods;
+pub mod metrics;
 pub mod nets;
 pub mod optim;
 pub mod sac;
 pub mod torch_check;
+pub mod train_local;

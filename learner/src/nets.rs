@@ -78,6 +78,13 @@ pub struct PolicySample {
     pub gaussian_log_prob: Tensor,
 }
 
+/// A tensor of standard normal draws from `rng`.
+pub fn standard_normal(rng: &mut Rng, shape: &[i64]) -> Tensor {
+    let n: i64 = shape.iter().product();
+    let v: Vec<f32> = (0..n).map(|_| rng.normal() as f32).collect();
+    Tensor::from_slice(&v).view(shape)
+}
+
 /// log N(u; mean, exp(log_std)) summed over the action dims, shape [B, 1].
 pub fn gaussian_log_prob(u: &Tensor, mean: &Tensor, log_std: &Tensor) -> Tensor {
     let z = (u - mean) * (-log_std).exp();
@@ -138,10 +145,12 @@ impl GaussianPolicy {
         (mean, log_std)
     }
 
-    /// A reparameterized sample for each row of `x`.
-    pub fn sample(&self, x: &Tensor) -> PolicySample {
+    /// A reparameterized sample for each row of `x`, with standard normal noise from
+    /// `noise` (our own seeded stream rather than libtorch's global generator, so a
+    /// learner's draws do not depend on what else runs in the process).
+    pub fn sample(&self, x: &Tensor, noise: &mut Rng) -> PolicySample {
         let (mean, log_std) = self.distribution(x);
-        let eps = mean.randn_like();
+        let eps = standard_normal(noise, &mean.size());
         let u = &mean + log_std.exp() * &eps;
         // log N(u; mean, std) with (u - mean) / std = eps exactly.
         let gaussian_log_prob =

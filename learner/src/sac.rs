@@ -25,6 +25,8 @@ pub struct SacAgent {
     pub policy_opt: Adam,
     pub critic_opt: Adam,
     pub temperature: Temperature,
+    /// The policy's sampling noise.
+    pub noise: Rng,
     gamma: f64,
     tau: f64,
 }
@@ -50,6 +52,7 @@ impl SacAgent {
             critic,
             target,
             temperature,
+            noise: Rng::new(rng.next_u64()),
             gamma: algo.gamma,
             tau: algo.tau,
         }
@@ -57,9 +60,9 @@ impl SacAgent {
 
     /// The soft value of next inputs under the targets, without gradients:
     /// `min_j Qbar_j(x', a') - w log pi(a'|x')` with `a' ~ pi(.|x')`; also the sample.
-    pub fn soft_target_value(&self, x2: &Tensor) -> (Tensor, PolicySample) {
+    pub fn soft_target_value(&mut self, x2: &Tensor) -> (Tensor, PolicySample) {
         let _guard = tch::no_grad_guard();
-        let next = self.policy.sample(x2);
+        let next = self.policy.sample(x2, &mut self.noise);
         let q = TwinCritic::min(&self.target.forward(&Tensor::cat(&[x2, &next.action], 1)));
         let v = q - &next.log_prob * self.temperature.value();
         (v, next)
@@ -93,7 +96,7 @@ impl SacAgent {
         x: &Tensor,
         bonus: impl FnOnce(&PolicySample) -> Option<Tensor>,
     ) -> (f64, f64) {
-        let sample = self.policy.sample(x);
+        let sample = self.policy.sample(x, &mut self.noise);
         let critic = self.critic.params.detach();
         let q = TwinCritic::min(
             &self

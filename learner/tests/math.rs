@@ -49,7 +49,7 @@ fn tanh_gaussian_log_prob_matches_a_numerical_density() {
             / (1.0 - a * a)
     };
     for _ in 0..20 {
-        let s = policy.sample(&x);
+        let s = policy.sample(&x, &mut Rng::new(9));
         let a = values(&s.action)[0];
         let reference = density(a).ln();
         let ours = values(&s.log_prob)[0];
@@ -103,7 +103,7 @@ fn td_targets_bootstrap_truncations_not_terminals() {
     truncated.truncated = true;
     let b = Batch::new(&[terminal, truncated], &dims);
     assert_eq!(values(&b.not_done), vec![0.0, 1.0]);
-    let a = agent(3);
+    let mut a = agent(3);
     let v2 = Tensor::from_slice(&[10.0f32, 10.0]).view([2, 1]);
     let y = values(&a.td_target(&b.reward, &b.not_done, &v2));
     assert_eq!(y[0], 1.0, "terminal: no bootstrap");

@@ -122,8 +122,8 @@ impl Learner for EbeAc {
         self.plain.temperature.update(log_prob);
 
         // 2. Q_z with the information bonus in its soft value.
-        let (plain, estimator, eps, beta) = (&self.plain, self.estimator, self.eps_now, self.beta);
         let (v2_z, next) = self.heur.soft_target_value(&x_z2);
+        let (plain, estimator, eps, beta) = (&self.plain, self.estimator, self.eps_now, self.beta);
         let i2 = tch::no_grad(|| {
             information(
                 plain,
@@ -244,7 +244,7 @@ mod tests {
                 ],
                 1,
             );
-            let s = e.heur.policy.sample(&x_z);
+            let s = e.heur.policy.sample(&x_z, &mut Rng::new(5));
             let i = information(
                 &e.plain,
                 MiEstimator::Mixture,
@@ -280,7 +280,7 @@ mod tests {
                 ],
                 1,
             );
-            let s = e.heur.policy.sample(&x_z);
+            let s = e.heur.policy.sample(&x_z, &mut Rng::new(5));
             let i = information(&e.plain, estimator, 0.1, &x_s, &s.u, &s.gaussian_log_prob);
             i.sum(Kind::Float).backward();
             let gz = e.heur.policy.net.params.grad();

@@ -55,7 +55,6 @@ pub fn temperature(cfg: &Config, setting: TemperatureSetting, action: usize) -> 
 
 /// The learner of `cfg.algo.method` for a task of sizes `dims`, initialized from `seed`.
 pub fn build(cfg: &Config, dims: Dims, seed: u64) -> Box<dyn Learner> {
-    tch::manual_seed(seed as i64);
     let mut rng = Rng::derive(seed, 0x1ea7);
     match cfg.algo.method {
         Method::Sac | Method::SacZ => Box::new(sac::Sac::new(cfg, dims, &mut rng)),

@@ -1,0 +1,270 @@
+//! How an actor acts: the method's policies run by the pure-Rust forward pass on the
+//! learner's exported weights, EBE-AC's choice between pi_s and pi_z (Eq. 5), and DIAYN's
+//! skill per episode. Used identically by `learner train-local` and the actor process.
+
+use crate::env::{Env, EnvSpec, Observation, Outcome, MAX_TERMS};
+use common::config::{Config, Epsilon, Method, Selection};
+use common::policy::{Inputs, Policy, PolicyLayout};
+use common::transition::{fill, Acting, SKILL_DIM};
+use common::{Rng, Transition};
+
+/// Weights for one of the method's policies, as the learner exports them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PolicyWeights {
+    pub layout: PolicyLayout,
+    pub weights: Vec<f32>,
+}
+
+/// Weights that do not fit the policies this actor runs.
+#[derive(Debug, thiserror::Error)]
+pub enum WeightsError {
+    #[error("got {got} policies, method {method} acts with {want}")]
+    Count {
+        method: &'static str,
+        got: usize,
+        want: usize,
+    },
+    #[error("policy {index}: layout {got:?} does not take this task's input of size {want}")]
+    Input {
+        index: usize,
+        got: PolicyLayout,
+        want: usize,
+    },
+    #[error("policy {index}: {source}")]
+    Size {
+        index: usize,
+        #[source]
+        source: common::policy::WrongSize,
+    },
+}
+
+/// The acting agent of one actor.
+pub struct Agent {
+    method: Method,
+    inputs: Vec<Inputs>,
+    input_sizes: Vec<usize>,
+    action_dim: usize,
+    policies: Vec<Policy>,
+    version: u64,
+    selection: Selection,
+    epsilon: Epsilon,
+    skill_dim: usize,
+    rng: Rng,
+    /// This episode's policy (index into `policies`) and skill.
+    current: usize,
+    skill: [f32; SKILL_DIM],
+    buf: Vec<f32>,
+}
+
+impl Agent {
+    /// An agent for `cfg`'s method on an env of `spec`, drawing from `rng`.
+    pub fn new(cfg: &Config, spec: &EnvSpec, rng: Rng) -> Self {
+        let method = cfg.algo.method;
+        let inputs = Inputs::of(method);
+        let skill_dim = if method.uses_skills() {
+            cfg.diayn.skill_dim
+        } else {
+            0
+        };
+        let input_sizes = inputs
+            .iter()
+            .map(|i| i.size(spec.state_dim, spec.z_dim, skill_dim))
+            .collect();
+        Self {
+            method,
+            inputs,
+            input_sizes,
+            action_dim: spec.action_dim,
+            policies: Vec::new(),
+            version: 0,
+            selection: cfg.ebe.selection,
+            epsilon: cfg.ebe.epsilon.clone(),
+            skill_dim,
+            rng,
+            current: 0,
+            skill: [0.0; SKILL_DIM],
+            buf: Vec::new(),
+        }
+    }
+
+    /// Installs a new version of the weights (checked against the expected shapes).
+    pub fn set_weights(
+        &mut self,
+        version: u64,
+        weights: Vec<PolicyWeights>,
+    ) -> Result<(), WeightsError> {
+        if weights.len() != self.inputs.len() {
+            return Err(WeightsError::Count {
+                method: self.method.name(),
+                got: weights.len(),
+                want: self.inputs.len(),
+            });
+        }
+        let mut policies = Vec::with_capacity(weights.len());
+        for (index, w) in weights.into_iter().enumerate() {
+            if w.layout.input != self.input_sizes[index] || w.layout.action != self.action_dim {
+                return Err(WeightsError::Input {
+                    index,
+                    got: w.layout,
+                    want: self.input_sizes[index],
+                });
+            }
+            policies.push(
+                Policy::new(w.layout, w.weights)
+                    .map_err(|source| WeightsError::Size { index, source })?,
+            );
+        }
+        self.policies = policies;
+        self.version = version;
+        Ok(())
+    }
+
+    /// The weight version acted with.
+    pub fn version(&self) -> u64 {
+        self.version
+    }
+
+    fn choose(&mut self, fraction: f64) -> usize {
+        if self.method.is_ebe() && self.rng.uniform() < self.epsilon.at(fraction) {
+            1
+        } else {
+            0
+        }
+    }
+
+    /// Starts an episode at training progress `fraction`: draws the DIAYN skill and, with
+    /// per-episode selection, the policy.
+    pub fn begin_episode(&mut self, fraction: f64) {
+        for k in &mut self.skill[..self.skill_dim] {
+            *k = self.rng.normal() as f32;
+        }
+        self.current = self.choose(fraction);
+    }
+
+    pub fn skill(&self) -> &[f32; SKILL_DIM] {
+        &self.skill
+    }
+
+    /// The epsilon in force at `fraction` (0 for methods without pi_z).
+    pub fn epsilon(&self, fraction: f64) -> f64 {
+        if self.method.is_ebe() {
+            self.epsilon.at(fraction)
+        } else {
+            0.0
+        }
+    }
+
+    /// A sampled action for `obs`, and which policy produced it.
+    pub fn act(&mut self, obs: &Observation, fraction: f64, out: &mut [f32]) -> Acting {
+        if self.selection == Selection::Step {
+            self.current = self.choose(fraction);
+        }
+        let i = self.current;
+        self.inputs[i].build(
+            &obs.state,
+            &obs.z,
+            &self.skill[..self.skill_dim],
+            &mut self.buf,
+        );
+        self.policies[i].act(&self.buf, Some(&mut self.rng), out);
+        if i == 0 {
+            Acting::Plain
+        } else {
+            Acting::Heuristic
+        }
+    }
+
+    /// The deployed policy's deterministic action tanh(mean) (EBE-AC: pi_s; DIAYN: with
+    /// the skill drawn at `begin_episode`).
+    pub fn act_deterministic(&mut self, obs: &Observation, out: &mut [f32]) {
+        self.inputs[0].build(
+            &obs.state,
+            &obs.z,
+            &self.skill[..self.skill_dim],
+            &mut self.buf,
+        );
+        self.policies[0].act(&self.buf, None, out);
+    }
+}
+
+/// How one episode went.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EpisodeSummary {
+    pub length: u32,
+    pub reward: f64,
+    pub terms: [f64; MAX_TERMS],
+    pub success: bool,
+    pub failure: bool,
+    pub timeout: bool,
+    /// Steps acted by pi_z (EBE-AC's heuristic policy).
+    pub heuristic_steps: u32,
+    pub weight_version: u64,
+    pub epsilon: f64,
+}
+
+/// Plays one episode from reset `seed` with `agent`, handing each transition to `emit`.
+/// `deterministic` evaluates the deployed policy instead of sampling.
+pub fn run_episode(
+    env: &mut dyn Env,
+    agent: &mut Agent,
+    seed: u64,
+    fraction: f64,
+    deterministic: bool,
+    ids: (u32, u32),
+    mut emit: impl FnMut(&Transition),
+) -> EpisodeSummary {
+    let mut obs = env.reset(seed);
+    agent.begin_episode(fraction);
+    let mut summary = EpisodeSummary {
+        weight_version: agent.version(),
+        epsilon: agent.epsilon(fraction),
+        ..Default::default()
+    };
+    let mut action = vec![0.0f32; env.spec().action_dim];
+    for step in 0.. {
+        let acting = if deterministic {
+            agent.act_deterministic(&obs, &mut action);
+            Acting::Plain
+        } else {
+            agent.act(&obs, fraction, &mut action)
+        };
+        let s = env.step(&action);
+        let mut t = Transition {
+            reward: s.reward,
+            terms: s.terms,
+            terminal: s.outcome.is_terminal(),
+            truncated: s.outcome.is_truncated(),
+            acting,
+            actor: ids.0,
+            episode: ids.1,
+            step,
+            ..Transition::default()
+        };
+        fill(&mut t.state, &obs.state);
+        fill(&mut t.z, &obs.z);
+        fill(&mut t.action, &action);
+        fill(&mut t.next_state, &s.obs.state);
+        fill(&mut t.next_z, &s.obs.z);
+        t.skill = *agent.skill();
+        emit(&t);
+        summary.length += 1;
+        summary.reward += s.reward as f64;
+        for (acc, v) in summary.terms.iter_mut().zip(s.terms) {
+            *acc += v as f64;
+        }
+        if acting == Acting::Heuristic {
+            summary.heuristic_steps += 1;
+        }
+        obs = s.obs;
+        match s.outcome {
+            Outcome::Running => {}
+            Outcome::Success => summary.success = true,
+            Outcome::Failure(_) => summary.failure = true,
+            Outcome::TimeOut => summary.timeout = true,
+        }
+        if s.outcome.is_done() {
+            break;
+        }
+    }
+    summary
+}

@@ -1,0 +1,35 @@
+//! Every random stream of a run, derived from the one master seed in one place, so that
+//! train-local and the distributed runtime draw the same numbers for the same purpose.
+
+use crate::Rng;
+
+const ACTOR: u64 = 1 << 32;
+const EPISODE: u64 = 2 << 32;
+const REPLAY: u64 = 3 << 32;
+const LEARNER: u64 = 4 << 32;
+const EVAL: u64 = 5 << 32;
+
+/// Actor `actor`'s stream: action noise, policy selection, DIAYN skills.
+pub fn actor_stream(master: u64, actor: u32) -> Rng {
+    Rng::derive(master, ACTOR + actor as u64)
+}
+
+/// The env reset seed of episode `episode` of actor `actor`.
+pub fn episode_seed(master: u64, actor: u32, episode: u64) -> u64 {
+    Rng::derive(master ^ (EPISODE + actor as u64), episode).next_u64()
+}
+
+/// The replay buffer's sampling stream.
+pub fn replay_stream(master: u64) -> Rng {
+    Rng::derive(master, REPLAY)
+}
+
+/// The learner's seed (network initialization and libtorch's generator).
+pub fn learner_seed(master: u64) -> u64 {
+    Rng::derive(master, LEARNER).next_u64()
+}
+
+/// The env reset seed of evaluation episode `index` (the same set at every evaluation).
+pub fn eval_seed(master: u64, index: u64) -> u64 {
+    Rng::derive(master ^ EVAL, index).next_u64()
+}

@@ -1,0 +1,77 @@
+//! `learner bench-update`: gradient steps per second at batch 256 on one thread, with the
+//! shapes of Pick-and-Lift (state 55, z 5, action 7) and random batches.
+
+use crate::batch::{Batch, Dims};
+use crate::methods;
+use common::transition::{MAX_STATE, MAX_Z};
+use common::{Config, Rng, Transition};
+use std::time::Instant;
+
+/// What `learner bench-update --json` prints.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct UpdateBench {
+    #[serde(rename = "impl")]
+    pub implementation: &'static str,
+    pub method: &'static str,
+    pub threads: i32,
+    pub batch: usize,
+    pub obs: usize,
+    pub act: usize,
+    pub us_per_step: f64,
+    pub steps_per_s: f64,
+}
+
+pub fn bench_update(cfg: &Config, steps: u32, warmup: u32) -> UpdateBench {
+    tch::set_num_threads(1);
+    let dims = Dims {
+        state: 55,
+        z: 5,
+        action: 7,
+        skill: if cfg.algo.method.uses_skills() {
+            cfg.diayn.skill_dim
+        } else {
+            0
+        },
+    };
+    let mut learner = methods::build(cfg, dims, 0);
+    let mut rng = Rng::new(1);
+    let batch: Vec<Transition> = (0..cfg.algo.batch_size)
+        .map(|_| {
+            let mut t = Transition::default();
+            for v in t.state[..MAX_STATE]
+                .iter_mut()
+                .chain(&mut t.next_state)
+                .chain(&mut t.z[..MAX_Z])
+            {
+                *v = rng.normal() as f32;
+            }
+            for v in t.next_z.iter_mut().chain(&mut t.skill) {
+                *v = rng.normal() as f32;
+            }
+            for v in &mut t.action {
+                *v = rng.range(-1.0, 1.0) as f32;
+            }
+            t.reward = rng.normal() as f32;
+            t
+        })
+        .collect();
+    let b = Batch::new(&batch, &dims);
+    for _ in 0..warmup {
+        learner.update(&b);
+    }
+    let start = Instant::now();
+    for _ in 0..steps {
+        learner.update(&b);
+    }
+    let s = start.elapsed().as_secs_f64();
+    UpdateBench {
+        implementation: "tch",
+        method: cfg.algo.method.name(),
+        threads: tch::get_num_threads(),
+        batch: cfg.algo.batch_size,
+        obs: dims.state,
+        act: dims.action,
+        us_per_step: s / steps as f64 * 1e6,
+        steps_per_s: steps as f64 / s,
+    }
+}

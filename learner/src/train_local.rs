@@ -1,0 +1,368 @@
+//! Single-process training (`learner train-local`): env, replay and learner in one
+//! process, no IPC, calling the same pieces the distributed runtime calls: the actor's
+//! [`Agent`] acting through the pure-Rust policy on exported weights, the FIFO
+//! [`ReplayBuffer`], and the method's [`Learner`] for the gradient steps after each
+//! episode end. Runtime code only: no loss math here.
+
+use crate::batch::{Batch, Dims};
+use crate::checkpoint::{self, Counters};
+use crate::methods::{self, ExportedPolicy, Learner};
+use crate::metrics::{Csv, Means};
+use actor::acting::{run_episode, Agent, PolicyWeights};
+use actor::env;
+use anyhow::Context;
+use common::{seeds, Config, Transition};
+use replay::ReplayBuffer;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// How the deployed policy did over evaluation episodes.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct EvalReport {
+    pub episodes: u32,
+    pub success_rate: f64,
+    pub mean_return: f64,
+    pub mean_length: f64,
+}
+
+/// The outcome of a training run, as `train-local --json` prints it.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct TrainReport {
+    pub run_dir: PathBuf,
+    pub method: &'static str,
+    pub task: &'static str,
+    pub episodes: u64,
+    pub env_steps: u64,
+    pub learner_steps: u64,
+    pub wall_seconds: f64,
+    pub learner_seconds: f64,
+    /// Mean return and success rate of the last 20 training episodes.
+    pub recent_return: f64,
+    pub recent_success: f64,
+    pub final_eval: EvalReport,
+}
+
+/// The sizes the learner needs for the env of `cfg`.
+pub fn dims(cfg: &Config, spec: &env::EnvSpec) -> Dims {
+    Dims {
+        state: spec.state_dim,
+        z: spec.z_dim,
+        action: spec.action_dim,
+        skill: if cfg.algo.method.uses_skills() {
+            cfg.diayn.skill_dim
+        } else {
+            0
+        },
+    }
+}
+
+/// The learner's policies as the actors take them.
+pub fn weights(policies: Vec<ExportedPolicy>) -> Vec<PolicyWeights> {
+    policies
+        .into_iter()
+        .map(|p| PolicyWeights {
+            layout: p.layout,
+            weights: p.weights,
+        })
+        .collect()
+}
+
+/// Runs `episodes` deterministic episodes of the deployed policy (the same reset seeds at
+/// every evaluation).
+pub fn evaluate(
+    cfg: &Config,
+    policies: Vec<PolicyWeights>,
+    episodes: u32,
+) -> anyhow::Result<EvalReport> {
+    let mut env = env::make(cfg.run.task, &cfg.env);
+    let spec = env.spec().clone();
+    let mut agent = Agent::new(cfg, &spec, seeds::actor_stream(cfg.run.seed, u32::MAX));
+    agent.set_weights(0, policies)?;
+    let mut r = EvalReport {
+        episodes,
+        ..Default::default()
+    };
+    for e in 0..episodes {
+        let seed = seeds::eval_seed(cfg.run.seed, e as u64);
+        let s = run_episode(
+            env.as_mut(),
+            &mut agent,
+            seed,
+            1.0,
+            true,
+            (u32::MAX, e),
+            |_| {},
+        );
+        r.success_rate += s.success as u32 as f64;
+        r.mean_return += s.reward;
+        r.mean_length += s.length as f64;
+    }
+    let n = episodes.max(1) as f64;
+    r.success_rate /= n;
+    r.mean_return /= n;
+    r.mean_length /= n;
+    Ok(r)
+}
+
+/// A new run directory under `cfg.train.runs_dir`; refuses to reuse a non-empty one.
+pub fn create_run_dir(cfg: &Config, run_id: Option<&str>) -> anyhow::Result<PathBuf> {
+    let id = match run_id {
+        Some(id) => id.to_string(),
+        None => {
+            let t = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0);
+            format!(
+                "{}-{}-s{}-{t}",
+                cfg.run.task.name(),
+                cfg.algo.method.name(),
+                cfg.run.seed
+            )
+        }
+    };
+    let dir = Path::new(&cfg.train.runs_dir).join(id);
+    if dir.exists() && std::fs::read_dir(&dir)?.next().is_some() {
+        return Err(common::cli::BadInput(format!(
+            "run directory {} exists and is not empty: nothing is overwritten (choose another --run-id)",
+            dir.display()
+        ))
+        .into());
+    }
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    std::fs::write(dir.join("config.toml"), cfg.to_toml())?;
+    Ok(dir)
+}
+
+fn fmt(x: f64) -> String {
+    format!("{x:.6}")
+}
+
+/// Trains `cfg` in this process, writing metrics and the final checkpoint to `run_dir`.
+pub fn train_local(cfg: &Config, run_dir: &Path) -> anyhow::Result<TrainReport> {
+    tch::set_num_threads(cfg.train.threads as i32);
+    let master = cfg.run.seed;
+    let mut env = env::make(cfg.run.task, &cfg.env);
+    let spec = env.spec().clone();
+    let dims = dims(cfg, &spec);
+    let mut learner = methods::build(cfg, dims, seeds::learner_seed(master));
+    let mut agent = Agent::new(cfg, &spec, seeds::actor_stream(master, 0));
+    agent.set_weights(0, weights(learner.policies()))?;
+    let mut replay = ReplayBuffer::<Transition>::new(cfg.replay.capacity);
+    let mut replay_rng = seeds::replay_stream(master);
+
+    let terms: Vec<&str> = spec.term_names.to_vec();
+    let mut header = vec!["episode", "env_steps", "return"];
+    header.extend(&terms);
+    header.extend([
+        "success",
+        "failure",
+        "timeout",
+        "length",
+        "heuristic_steps",
+        "epsilon",
+        "weight_version",
+        "learner_steps",
+    ]);
+    let mut episodes_csv = Csv::create(&run_dir.join("episodes.csv"), &header)?;
+    let mut updates_csv: Option<Csv> = None;
+    let mut eval_csv = Csv::create(
+        &run_dir.join("eval.csv"),
+        &[
+            "episode",
+            "env_steps",
+            "learner_steps",
+            "success_rate",
+            "mean_return",
+            "mean_length",
+        ],
+    )?;
+
+    let mut c = Counters::default();
+    let mut batch = Vec::with_capacity(cfg.algo.batch_size);
+    let mut means = Means::default();
+    let mut recent: std::collections::VecDeque<(f64, bool)> = Default::default();
+    let start = Instant::now();
+    let mut learner_time = 0.0;
+    let total = cfg.train.total_env_steps;
+    while c.env_steps < total {
+        let fraction = c.env_steps as f64 / total as f64;
+        learner.set_progress(fraction);
+        let seed = seeds::episode_seed(master, 0, c.episodes);
+        let ep = run_episode(
+            env.as_mut(),
+            &mut agent,
+            seed,
+            fraction,
+            false,
+            (0, c.episodes as u32),
+            |t| {
+                replay.push(*t);
+            },
+        );
+        c.env_steps += ep.length as u64;
+        c.episodes += 1;
+
+        if replay.len() >= cfg.algo.min_replay && cfg.algo.gradient_steps > 0 {
+            let t0 = Instant::now();
+            for _ in 0..cfg.algo.gradient_steps {
+                replay.sample_into(&mut replay_rng, cfg.algo.batch_size, &mut batch);
+                let stats = learner.update(&Batch::new(&batch, &dims));
+                if let Some((name, v)) = stats.iter().find(|(_, v)| !v.is_finite()) {
+                    anyhow::bail!("non-finite {name} = {v} at learner step {}: stopping, nothing is broadcast", c.learner_steps);
+                }
+                means.add(&stats);
+                c.learner_steps += 1;
+            }
+            c.weight_version += 1;
+            let policies = learner.policies();
+            anyhow::ensure!(
+                policies
+                    .iter()
+                    .all(|p| p.weights.iter().all(|w| w.is_finite())),
+                "non-finite policy weights after learner step {}: nothing is broadcast",
+                c.learner_steps
+            );
+            agent.set_weights(c.weight_version, weights(policies))?;
+            learner_time += t0.elapsed().as_secs_f64();
+            if updates_csv.is_none() {
+                let mut h = vec!["episode", "learner_steps", "weight_version"];
+                h.extend(means.names());
+                updates_csv = Some(Csv::create(&run_dir.join("updates.csv"), &h)?);
+            }
+            let mut row = vec![
+                c.episodes.to_string(),
+                c.learner_steps.to_string(),
+                c.weight_version.to_string(),
+            ];
+            row.extend(means.take().into_iter().map(fmt));
+            if let Some(u) = updates_csv.as_mut() {
+                u.row(&row)?;
+            }
+        }
+
+        let mut row = vec![
+            c.episodes.to_string(),
+            c.env_steps.to_string(),
+            fmt(ep.reward),
+        ];
+        row.extend(ep.terms[..terms.len()].iter().map(|&t| fmt(t)));
+        row.extend([
+            (ep.success as u8).to_string(),
+            (ep.failure as u8).to_string(),
+            (ep.timeout as u8).to_string(),
+            ep.length.to_string(),
+            ep.heuristic_steps.to_string(),
+            fmt(ep.epsilon),
+            ep.weight_version.to_string(),
+            c.learner_steps.to_string(),
+        ]);
+        episodes_csv.row(&row)?;
+        recent.push_back((ep.reward, ep.success));
+        if recent.len() > 20 {
+            recent.pop_front();
+        }
+
+        if cfg.train.eval_every > 0 && c.episodes % cfg.train.eval_every as u64 == 0 {
+            let e = evaluate(cfg, weights(learner.policies()), cfg.train.eval_episodes)?;
+            eval_csv.row(&[
+                c.episodes.to_string(),
+                c.env_steps.to_string(),
+                c.learner_steps.to_string(),
+                fmt(e.success_rate),
+                fmt(e.mean_return),
+                fmt(e.mean_length),
+            ])?;
+            tracing::info!(
+                episode = c.episodes,
+                env_steps = c.env_steps,
+                eval_return = format!("{:.1}", e.mean_return),
+                eval_success = format!("{:.2}", e.success_rate),
+                "evaluation"
+            );
+        }
+        if c.episodes % 50 == 0 {
+            episodes_csv.flush()?;
+            let n = recent.len() as f64;
+            tracing::info!(
+                episode = c.episodes,
+                env_steps = c.env_steps,
+                learner_steps = c.learner_steps,
+                recent_return = format!("{:.1}", recent.iter().map(|r| r.0).sum::<f64>() / n),
+                recent_success = format!("{:.2}", recent.iter().filter(|r| r.1).count() as f64 / n),
+                "training"
+            );
+        }
+    }
+    episodes_csv.flush()?;
+    if let Some(u) = updates_csv.as_mut() {
+        u.flush()?;
+    }
+    let final_eval = if cfg.train.eval_episodes > 0 {
+        let e = evaluate(cfg, weights(learner.policies()), cfg.train.eval_episodes)?;
+        eval_csv.row(&[
+            c.episodes.to_string(),
+            c.env_steps.to_string(),
+            c.learner_steps.to_string(),
+            fmt(e.success_rate),
+            fmt(e.mean_return),
+            fmt(e.mean_length),
+        ])?;
+        e
+    } else {
+        EvalReport::default()
+    };
+    eval_csv.flush()?;
+    checkpoint::save(&run_dir.join("checkpoint.safetensors"), learner.as_ref(), c)?;
+    let n = recent.len().max(1) as f64;
+    let report = TrainReport {
+        run_dir: run_dir.to_path_buf(),
+        method: cfg.algo.method.name(),
+        task: cfg.run.task.name(),
+        episodes: c.episodes,
+        env_steps: c.env_steps,
+        learner_steps: c.learner_steps,
+        wall_seconds: start.elapsed().as_secs_f64(),
+        learner_seconds: learner_time,
+        recent_return: recent.iter().map(|r| r.0).sum::<f64>() / n,
+        recent_success: recent.iter().filter(|r| r.1).count() as f64 / n,
+        final_eval,
+    };
+    std::fs::write(
+        run_dir.join("report.json"),
+        serde_json::to_string_pretty(&report)?,
+    )?;
+    Ok(report)
+}
+
+/// Loads the run of `checkpoint` (its sibling config.toml) and evaluates its deployed
+/// policy.
+pub fn evaluate_checkpoint(checkpoint_path: &Path, episodes: u32) -> anyhow::Result<EvalReport> {
+    let dir = checkpoint_path.parent().unwrap_or(Path::new("."));
+    let config_path = dir.join("config.toml");
+    let cfg = Config::load(Some(&config_path), &[])?;
+    let env = env::make(cfg.run.task, &cfg.env);
+    let mut learner = methods::build(
+        &cfg,
+        dims(&cfg, env.spec()),
+        seeds::learner_seed(cfg.run.seed),
+    );
+    checkpoint::load(checkpoint_path, learner.as_mut())
+        .map_err(|e| common::cli::BadInput(format!("{e:#}")))?;
+    evaluate(&cfg, weights(learner.policies()), episodes)
+}
+
+/// Reads the learner back from a run's checkpoint (for tests and resumption).
+pub fn load_learner(
+    cfg: &Config,
+    checkpoint_path: &Path,
+) -> anyhow::Result<(Box<dyn Learner>, Counters)> {
+    let env = env::make(cfg.run.task, &cfg.env);
+    let mut learner = methods::build(
+        cfg,
+        dims(cfg, env.spec()),
+        seeds::learner_seed(cfg.run.seed),
+    );
+    let c = checkpoint::load(checkpoint_path, learner.as_mut())?;
+    Ok((learner, c))
+}
