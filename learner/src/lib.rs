@@ -7,6 +7,7 @@ pub mod batch;
 pub mod bench;
 pub mod checkpoint;
 pub mod cli;
+pub mod manual;
 pub mod methods;
 pub mod metrics;
 pub mod nets;

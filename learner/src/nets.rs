@@ -201,6 +201,11 @@ impl TwinCritic {
         }
     }
 
+    /// Layer widths from (x, a) to the single output.
+    pub fn sizes(&self) -> &[i64] {
+        &self.sizes
+    }
+
     /// A copy with the same parameters (a target network), outside autograd.
     pub fn clone_detached(&self) -> Self {
         Self {

@@ -3,6 +3,7 @@
 
 use tch::Tensor;
 
+// Adam's defaults, as `torch.optim.Adam` (the scalar version; the flat one is in `manual`).
 const BETA1: f64 = 0.9;
 const BETA2: f64 = 0.999;
 const EPS: f64 = 1e-8;
@@ -27,17 +28,9 @@ impl Adam {
     }
 
     /// One step of `params` along `grad`.
-    pub fn step(&mut self, params: &Tensor, grad: &Tensor) {
-        let _guard = tch::no_grad_guard();
+    pub fn step(&mut self, params: &mut Tensor, grad: &Tensor) {
         self.t += 1;
-        let _ = self.m.lerp_(grad, 1.0 - BETA1);
-        let _ = self.v.lerp_(&grad.square(), 1.0 - BETA2);
-        let bc1 = 1.0 - BETA1.powi(self.t as i32);
-        let bc2 = 1.0 - BETA2.powi(self.t as i32);
-        // p -= lr / bc1 * m / (sqrt(v / bc2) + eps)
-        let denom = (&self.v / bc2).sqrt() + EPS;
-        let update = (&self.m / denom) * (self.lr / bc1);
-        let _ = params.shallow_clone().g_sub_(&update);
+        crate::manual::adam(params, grad, &mut self.m, &mut self.v, self.t, self.lr);
     }
 }
 
@@ -105,10 +98,10 @@ mod tests {
     #[test]
     fn adam_minimizes_a_quadratic_like_torch() {
         // f(p) = sum (p - 3)^2; after Adam's first step each p moves by exactly lr.
-        let p = Tensor::from_slice(&[0.0f32, 10.0]);
+        let mut p = Tensor::from_slice(&[0.0f32, 10.0]);
         let mut adam = Adam::new(&p, 0.1);
         let grad = (&p - 3.0) * 2.0;
-        adam.step(&p, &grad);
+        adam.step(&mut p, &grad);
         let v: Vec<f32> = Vec::try_from(&p).unwrap();
         assert!(
             (v[0] - 0.1).abs() < 1e-6 && (v[1] - 9.9).abs() < 1e-6,
@@ -116,7 +109,7 @@ mod tests {
         );
         for _ in 0..2000 {
             let grad = (&p - 3.0) * 2.0;
-            adam.step(&p, &grad);
+            adam.step(&mut p, &grad);
         }
         let v: Vec<f32> = Vec::try_from(&p).unwrap();
         assert!(v.iter().all(|x| (x - 3.0).abs() < 1e-2), "{v:?}");
@@ -130,8 +123,7 @@ mod tests {
             lr: 3e-4,
             adam: ScalarAdam::default(),
         };
-        // Entropy 0 > target -7 (log pi = 0 > 7 - ...): too much entropy? H = -log pi.
-        // mean log pi = 10 means H = -10 < -7: too little entropy, w must grow.
+        // mean log pi = 10 means entropy H = -10 < -7: too little entropy, w must grow.
         let w0 = t.value();
         for _ in 0..100 {
             t.update(10.0);

@@ -1,12 +1,20 @@
 //! One SAC v2 agent (Haarnoja et al. 2018): a tanh-Gaussian policy, twin critics with
-//! Polyak targets and an entropy temperature. Every method is built from these pieces; each
-//! piece reads like its equation, and the methods add their own reward terms.
+//! Polyak targets and an entropy temperature. Every method is built from these pieces;
+//! each piece reads like its equation, and the methods add their own reward terms.
+//!
+//! The passes are the hand-written ones of [`crate::manual`] (libtorch for the matmuls,
+//! loops for the rest); `tests/gradients.rs` checks them against autograd on
+//! [`GaussianPolicy::sample`] and [`TwinCritic::forward`].
 
+use crate::manual::{self, data, data_mut, mlp_layers, tensor, twin_layers, Layer};
 use crate::nets::{GaussianPolicy, PolicySample, TwinCritic};
 use crate::optim::{Adam, Temperature};
 use common::config::{AlgoConfig, NetworkConfig};
+use common::policy::{LOG_STD_MAX, LOG_STD_MIN};
 use common::Rng;
 use tch::Tensor;
+
+const HALF_LOG_2PI: f32 = 0.918_938_5;
 
 /// Scalars of one agent's step, for the metrics.
 #[derive(Clone, Copy, Debug, Default)]
@@ -18,6 +26,20 @@ pub struct SacStats {
     pub temperature: f64,
 }
 
+/// The policy's forward pass and its reparameterized sample, kept for the backward pass.
+struct Draw {
+    acts: Vec<Tensor>,
+    /// Per [B, A] entry: noise, pre-squash sample, action, std, raw log-std.
+    eps: Vec<f32>,
+    u: Vec<f32>,
+    a: Vec<f32>,
+    std: Vec<f32>,
+    raw_log_std: Vec<f32>,
+    /// Per row: log N(u; mean, std) and log pi(a|x) = log N - sum log(1 - tanh(u)^2).
+    log_n: Vec<f32>,
+    log_prob: Vec<f32>,
+}
+
 pub struct SacAgent {
     pub policy: GaussianPolicy,
     pub critic: TwinCritic,
@@ -27,6 +49,9 @@ pub struct SacAgent {
     pub temperature: Temperature,
     /// The policy's sampling noise.
     pub noise: Rng,
+    actor_layers: Vec<Layer>,
+    critic_layers: [Vec<Layer>; 2],
+    action: usize,
     gamma: f64,
     tau: f64,
 }
@@ -48,24 +73,93 @@ impl SacAgent {
         Self {
             policy_opt: Adam::new(&policy.net.params, algo.lr),
             critic_opt: Adam::new(&critic.params, algo.lr),
+            actor_layers: mlp_layers(policy.net.sizes()),
+            critic_layers: [
+                twin_layers(critic.sizes(), 0),
+                twin_layers(critic.sizes(), 1),
+            ],
             policy,
             critic,
             target,
             temperature,
             noise: Rng::new(rng.next_u64()),
+            action,
             gamma: algo.gamma,
             tau: algo.tau,
         }
     }
 
+    /// a ~ pi(.|x) reparameterized: u = mean + std * eps, a = tanh(u), with
+    /// log pi(a|x) = sum(-eps^2 / 2 - log std - ln(2 pi) / 2) - sum 2 (ln 2 - u - softplus(-2u)).
+    fn draw(&mut self, x: &Tensor) -> Draw {
+        let acts = manual::forward(&self.policy.net.params, &self.actor_layers, x);
+        let out = data(acts.last().expect("output layer"));
+        let n = self.action;
+        let rows = out.len() / (2 * n);
+        let mut d = Draw {
+            eps: Vec::with_capacity(rows * n),
+            u: Vec::with_capacity(rows * n),
+            a: Vec::with_capacity(rows * n),
+            std: Vec::with_capacity(rows * n),
+            raw_log_std: Vec::with_capacity(rows * n),
+            log_n: Vec::with_capacity(rows),
+            log_prob: Vec::with_capacity(rows),
+            acts: Vec::new(),
+        };
+        for row in out.chunks(2 * n) {
+            let (mut log_n, mut log_det) = (0.0f32, 0.0f32);
+            for i in 0..n {
+                let raw = row[n + i];
+                let log_std = raw.clamp(LOG_STD_MIN, LOG_STD_MAX);
+                let std = log_std.exp();
+                let eps = self.noise.normal() as f32;
+                let u = row[i] + std * eps;
+                log_n += -0.5 * eps * eps - log_std - HALF_LOG_2PI;
+                log_det += 2.0 * (std::f32::consts::LN_2 - u - softplus(-2.0 * u));
+                d.eps.push(eps);
+                d.u.push(u);
+                d.a.push(u.tanh());
+                d.std.push(std);
+                d.raw_log_std.push(raw);
+            }
+            d.log_n.push(log_n);
+            d.log_prob.push(log_n - log_det);
+        }
+        d.acts = acts;
+        d
+    }
+
+    fn as_sample(&self, d: &Draw, with_grad: bool) -> PolicySample {
+        let rows = d.log_n.len();
+        PolicySample {
+            action: tensor(&d.a, rows, self.action),
+            u: tensor(&d.u, rows, self.action).set_requires_grad(with_grad),
+            log_prob: tensor(&d.log_prob, rows, 1),
+            gaussian_log_prob: tensor(&d.log_n, rows, 1).set_requires_grad(with_grad),
+        }
+    }
+
+    /// Both critics of `net` on inputs (x, a): their forward passes and values [B] each.
+    fn twin(&self, params: &Tensor, xa: &Tensor) -> [(Vec<Tensor>, Vec<f32>); 2] {
+        [0, 1].map(|j| {
+            let acts = manual::forward(params, &self.critic_layers[j], xa);
+            let q = data(acts.last().expect("output layer")).to_vec();
+            (acts, q)
+        })
+    }
+
     /// The soft value of next inputs under the targets, without gradients:
     /// `min_j Qbar_j(x', a') - w log pi(a'|x')` with `a' ~ pi(.|x')`; also the sample.
     pub fn soft_target_value(&mut self, x2: &Tensor) -> (Tensor, PolicySample) {
-        let _guard = tch::no_grad_guard();
-        let next = self.policy.sample(x2, &mut self.noise);
-        let q = TwinCritic::min(&self.target.forward(&Tensor::cat(&[x2, &next.action], 1)));
-        let v = q - &next.log_prob * self.temperature.value();
-        (v, next)
+        let d = self.draw(x2);
+        let sample = self.as_sample(&d, false);
+        let xa = Tensor::cat(&[x2, &sample.action], 1);
+        let [(_, q0), (_, q1)] = self.twin(&self.target.params, &xa);
+        let w = self.temperature.value() as f32;
+        let v: Vec<f32> = (0..q0.len())
+            .map(|b| q0[b].min(q1[b]) - w * d.log_prob[b])
+            .collect();
+        (tensor(&v, v.len(), 1), sample)
     }
 
     /// The TD target `y = r + gamma (1 - d) v(s')`.
@@ -75,49 +169,161 @@ impl SacAgent {
 
     /// Both critics regress to `y`: `sum_j mean (Q_j(x, a) - y)^2`. Returns (loss, mean Q).
     pub fn update_critic(&mut self, x: &Tensor, a: &Tensor, y: &Tensor) -> (f64, f64) {
-        let q = self.critic.forward(&Tensor::cat(&[x, a], 1)); // [2, B]
-        let loss = (&q - y.view([1, -1]))
-            .square()
-            .mean_dim(1, false, tch::Kind::Float)
-            .sum(tch::Kind::Float);
-        let grad = Tensor::run_backward(&[&loss], &[&self.critic.params], false, false);
-        self.critic_opt.step(&self.critic.params, &grad[0]);
-        (
-            loss.double_value(&[]),
-            q.mean(tch::Kind::Float).double_value(&[]),
-        )
+        let (grad, loss, mean_q) = self.critic_gradient(x, a, y);
+        self.critic_opt.step(&mut self.critic.params, &grad);
+        (loss, mean_q)
     }
 
-    /// The policy minimizes `mean(w log pi(a~|x) - bonus(a~) - min_j Q_j(x, a~))` with
-    /// `a~` reparameterized and the critics held fixed; `bonus` adds a method's own term
-    /// (EBE-AC's information bonus). Returns (loss, mean log pi).
+    /// The gradient of the critic loss of [`Self::update_critic`], the loss and mean Q.
+    pub fn critic_gradient(&self, x: &Tensor, a: &Tensor, y: &Tensor) -> (Tensor, f64, f64) {
+        let xa = Tensor::cat(&[x, a], 1);
+        let y = y.contiguous();
+        let y = data(&y);
+        let rows = y.len();
+        let mut grad = self.critic.params.detach().zeros_like();
+        let (mut loss, mut sum_q) = (0.0f64, 0.0f64);
+        for (j, (acts, q)) in self.twin(&self.critic.params, &xa).into_iter().enumerate() {
+            let mut dq = vec![0.0f32; rows];
+            for b in 0..rows {
+                let e = q[b] - y[b];
+                loss += (e * e) as f64 / rows as f64;
+                sum_q += q[b] as f64;
+                dq[b] = 2.0 * e / rows as f32;
+            }
+            let layers = &self.critic_layers[j];
+            manual::backward(
+                &self.critic.params,
+                layers,
+                &acts,
+                tensor(&dq, rows, 1),
+                Some(&mut grad),
+                false,
+            );
+        }
+        (grad, loss, sum_q / (2 * rows) as f64)
+    }
+
+    /// The policy minimizes `mean(w log pi(a~|x) - bonus(a~) - min_j Q_j(x, a~))` with `a~`
+    /// reparameterized and the critics held fixed. `bonus` may add a method's own term
+    /// (EBE-AC's information bonus) as a differentiable function of the sample's `u` and
+    /// `gaussian_log_prob`, which then carry gradients. Returns (loss, mean log pi).
     pub fn update_policy(
         &mut self,
         x: &Tensor,
         bonus: impl FnOnce(&PolicySample) -> Option<Tensor>,
     ) -> (f64, f64) {
-        let sample = self.policy.sample(x, &mut self.noise);
-        let critic = self.critic.params.detach();
-        let q = TwinCritic::min(
-            &self
-                .critic
-                .forward_with(&critic, &Tensor::cat(&[x, &sample.action], 1)),
-        );
-        let mut objective = &sample.log_prob * self.temperature.value() - q;
+        let (grad, loss, log_prob) = self.policy_gradient(x, bonus);
+        self.policy_opt.step(&mut self.policy.net.params, &grad);
+        (loss, log_prob)
+    }
+
+    /// The gradient of the policy loss of [`Self::update_policy`] (drawing the sample's
+    /// noise from [`Self::noise`]), the loss and the mean log pi.
+    pub fn policy_gradient(
+        &mut self,
+        x: &Tensor,
+        bonus: impl FnOnce(&PolicySample) -> Option<Tensor>,
+    ) -> (Tensor, f64, f64) {
+        let d = self.draw(x);
+        let sample = self.as_sample(&d, true);
+        let (rows, n) = (d.log_n.len(), self.action);
+        let w = self.temperature.value() as f32;
+        let g = 1.0 / rows as f32;
+
+        // d(bonus)/du and d(bonus)/d log N through autograd on the bonus alone.
+        let (mut bonus_sum, mut gu, mut gl) = (0.0f64, vec![0.0f32; rows * n], vec![0.0f32; rows]);
         if let Some(b) = bonus(&sample) {
-            objective = objective - b;
+            let total = b.sum(tch::Kind::Float);
+            bonus_sum = total.double_value(&[]);
+            let grads = Tensor::run_backward(
+                &[&total],
+                &[&sample.u, &sample.gaussian_log_prob],
+                false,
+                false,
+            );
+            gu = data(&grads[0].contiguous()).to_vec();
+            gl = data(&grads[1].contiguous()).to_vec();
         }
-        let loss = objective.mean(tch::Kind::Float);
-        let grad = Tensor::run_backward(&[&loss], &[&self.policy.net.params], false, false);
-        self.policy_opt.step(&self.policy.net.params, &grad[0]);
-        let log_prob = sample.log_prob.mean(tch::Kind::Float).double_value(&[]);
-        (loss.double_value(&[]), log_prob)
+
+        // The critics at (x, a~): d(-min_j Q_j)/da through the critic that is smaller.
+        let xa = Tensor::cat(&[x, &sample.action], 1);
+        let passes = self.twin(&self.critic.params, &xa);
+        let x_dim = x.size()[1] as usize;
+        let mut da = vec![0.0f32; rows * n];
+        let mut sum_q = 0.0f64;
+        for (j, (acts, _)) in passes.iter().enumerate() {
+            let dq: Vec<f32> = (0..rows)
+                .map(|b| {
+                    let chosen = if passes[0].1[b] <= passes[1].1[b] {
+                        0
+                    } else {
+                        1
+                    };
+                    if chosen == j {
+                        sum_q += passes[j].1[b] as f64;
+                        -g
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let d_in = manual::backward(
+                &self.critic.params,
+                &self.critic_layers[j],
+                acts,
+                tensor(&dq, rows, 1),
+                None,
+                true,
+            )
+            .expect("input gradient");
+            for (b, row) in data(&d_in).chunks(x_dim + n).enumerate() {
+                for i in 0..n {
+                    da[b * n + i] += row[x_dim + i];
+                }
+            }
+        }
+
+        // Back through a = tanh(u), u = mean + std * eps, log std = clamp(raw).
+        let mut d_out = vec![0.0f32; rows * 2 * n];
+        let mut sum_logp = 0.0f64;
+        for b in 0..rows {
+            sum_logp += d.log_prob[b] as f64;
+            // d/d log N: w (through log pi) minus the bonus's own dependence.
+            let dlog_n = g * w - g * gl[b];
+            for i in 0..n {
+                let k = b * n + i;
+                let a = d.a[k];
+                // d(-log det)/du = 2 tanh(u); d a/du = 1 - a^2.
+                let du = da[k] * (1.0 - a * a) + g * w * 2.0 * a - g * gu[k];
+                d_out[b * 2 * n + i] = du;
+                let in_range = d.raw_log_std[k] >= LOG_STD_MIN && d.raw_log_std[k] <= LOG_STD_MAX;
+                d_out[b * 2 * n + n + i] = if in_range {
+                    du * d.std[k] * d.eps[k] - dlog_n
+                } else {
+                    0.0
+                };
+            }
+        }
+        let mut grad = self.policy.net.params.detach().zeros_like();
+        manual::backward(
+            &self.policy.net.params,
+            &self.actor_layers,
+            &d.acts,
+            tensor(&d_out, rows, 2 * n),
+            Some(&mut grad),
+            false,
+        );
+        let loss = (w as f64 * sum_logp - sum_q - bonus_sum) / rows as f64;
+        (grad, loss, sum_logp / rows as f64)
     }
 
     /// Polyak averaging of the target critics: `theta_bar <- (1 - tau) theta_bar + tau theta`.
     pub fn update_target(&mut self) {
-        let _guard = tch::no_grad_guard();
-        let _ = self.target.params.lerp_(&self.critic.params, self.tau);
+        let tau = self.tau as f32;
+        let online = data(&self.critic.params).to_vec();
+        for (t, o) in data_mut(&mut self.target.params).iter_mut().zip(online) {
+            *t += tau * (o - *t);
+        }
     }
 
     /// One plain SAC step on inputs `x`, `x2` with actions `a` and rewards `reward`.
@@ -142,5 +348,14 @@ impl SacAgent {
             log_prob,
             temperature: self.temperature.value(),
         }
+    }
+}
+
+/// ln(1 + e^x), stable for large |x|.
+fn softplus(x: f32) -> f32 {
+    if x > 20.0 {
+        x
+    } else {
+        x.exp().ln_1p()
     }
 }

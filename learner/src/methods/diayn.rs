@@ -64,7 +64,7 @@ impl Skills {
             .log_prob(&b.s2, &b.k)
             .mean(tch::Kind::Float);
         let grad = Tensor::run_backward(&[&loss], &[&self.discriminator.net.params], false, false);
-        self.opt.step(&self.discriminator.net.params, &grad[0]);
+        self.opt.step(&mut self.discriminator.net.params, &grad[0]);
         loss.double_value(&[])
     }
 

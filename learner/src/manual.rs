@@ -1,0 +1,168 @@
+//! The fast path of the SAC pieces: forward and backward passes written by hand, with
+//! libtorch doing only the matrix products and every elementwise step (bias, ReLU and its
+//! mask, the tanh-Gaussian, Adam) done in plain loops over the tensors' buffers.
+//!
+//! Why: with autograd and one libtorch op per elementwise step, a SAC step at batch 256
+//! spends ~90 % of its time in per-op overhead, not in the matmuls (`perf`: MKL's sgemm
+//! kernel is 11 % of it). `tests/gradients.rs` checks every gradient here against autograd.
+//!
+//! Invariant for the raw views below: every tensor passed in is a contiguous f32 CPU
+//! tensor, and no other view of its buffer is written while a slice of it is alive.
+
+use tch::{Kind, Tensor};
+
+/// The f32 buffer of a contiguous CPU tensor.
+pub fn data(t: &Tensor) -> &[f32] {
+    debug_assert!(t.is_contiguous() && t.kind() == Kind::Float);
+    // SAFETY: contiguous f32 storage of `numel` elements, alive as long as `t`.
+    unsafe { std::slice::from_raw_parts(t.data_ptr() as *const f32, t.numel()) }
+}
+
+/// The mutable f32 buffer of a contiguous CPU tensor.
+pub fn data_mut(t: &mut Tensor) -> &mut [f32] {
+    debug_assert!(t.is_contiguous() && t.kind() == Kind::Float);
+    // SAFETY: as `data`; `&mut` keeps other Rust references to `t` away meanwhile.
+    unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, t.numel()) }
+}
+
+/// A `[rows, cols]` tensor holding `v`.
+pub fn tensor(v: &[f32], rows: usize, cols: usize) -> Tensor {
+    Tensor::from_slice(v).view([rows as i64, cols as i64])
+}
+
+/// Where one linear layer's weight (`[out, in]`) and bias (`[out]`) sit in a flat
+/// parameter tensor.
+#[derive(Clone, Copy, Debug)]
+pub struct Layer {
+    pub w: i64,
+    pub b: i64,
+    pub n_in: i64,
+    pub n_out: i64,
+}
+
+/// The layers of an MLP in the flat layout of `nets::Mlp` (weight, then bias, per layer).
+pub fn mlp_layers(sizes: &[i64]) -> Vec<Layer> {
+    let mut off = 0;
+    sizes
+        .windows(2)
+        .map(|s| {
+            let l = Layer {
+                w: off,
+                b: off + s[0] * s[1],
+                n_in: s[0],
+                n_out: s[1],
+            };
+            off += s[0] * s[1] + s[1];
+            l
+        })
+        .collect()
+}
+
+/// The layers of critic `j` (0 or 1) of a `nets::TwinCritic` (per layer: both weights
+/// `[2, out, in]`, then both biases `[2, out]`).
+pub fn twin_layers(sizes: &[i64], j: i64) -> Vec<Layer> {
+    let mut off = 0;
+    sizes
+        .windows(2)
+        .map(|s| {
+            let (n_in, n_out) = (s[0], s[1]);
+            let l = Layer {
+                w: off + j * n_in * n_out,
+                b: off + 2 * n_in * n_out + j * n_out,
+                n_in,
+                n_out,
+            };
+            off += 2 * (n_in * n_out + n_out);
+            l
+        })
+        .collect()
+}
+
+fn weight(params: &Tensor, l: &Layer) -> Tensor {
+    params
+        .narrow(0, l.w, l.n_in * l.n_out)
+        .view([l.n_out, l.n_in])
+}
+
+/// The forward pass: `acts[0]` is the input, `acts[l + 1]` the output of layer `l`
+/// (after its ReLU, except for the last layer).
+pub fn forward(params: &Tensor, layers: &[Layer], x: &Tensor) -> Vec<Tensor> {
+    let _guard = tch::no_grad_guard();
+    let p = data(params);
+    let mut acts = Vec::with_capacity(layers.len() + 1);
+    acts.push(x.shallow_clone());
+    for (i, l) in layers.iter().enumerate() {
+        let mut h = acts[i].mm(&weight(params, l).tr());
+        let bias = &p[l.b as usize..(l.b + l.n_out) as usize];
+        let hidden = i + 1 < layers.len();
+        for row in data_mut(&mut h).chunks_mut(l.n_out as usize) {
+            for (v, b) in row.iter_mut().zip(bias) {
+                *v += b;
+                if hidden && *v < 0.0 {
+                    *v = 0.0;
+                }
+            }
+        }
+        acts.push(h);
+    }
+    acts
+}
+
+/// The backward pass of [`forward`] for the output gradient `d_out`: writes the parameter
+/// gradients into `grad` (same layout as the parameters; only these layers' entries) when
+/// `grad` is given, and returns the input gradient when `want_input`.
+pub fn backward(
+    params: &Tensor,
+    layers: &[Layer],
+    acts: &[Tensor],
+    d_out: Tensor,
+    mut grad: Option<&mut Tensor>,
+    want_input: bool,
+) -> Option<Tensor> {
+    let _guard = tch::no_grad_guard();
+    let mut d = d_out;
+    for i in (0..layers.len()).rev() {
+        let l = &layers[i];
+        if let Some(g) = grad.as_deref_mut() {
+            let gw = g.narrow(0, l.w, l.n_in * l.n_out).view([l.n_out, l.n_in]);
+            let _ = d.tr().mm_out(&gw, &acts[i]);
+            let gb = &mut data_mut(g)[l.b as usize..(l.b + l.n_out) as usize];
+            gb.iter_mut().for_each(|v| *v = 0.0);
+            for row in data(&d).chunks(l.n_out as usize) {
+                for (acc, v) in gb.iter_mut().zip(row) {
+                    *acc += v;
+                }
+            }
+        }
+        if i > 0 || want_input {
+            let mut dp = d.mm(&weight(params, l));
+            if i > 0 {
+                // ReLU: no gradient where the activation was clipped to 0.
+                for (g, a) in data_mut(&mut dp).iter_mut().zip(data(&acts[i])) {
+                    if *a <= 0.0 {
+                        *g = 0.0;
+                    }
+                }
+            }
+            d = dp;
+        }
+    }
+    want_input.then_some(d)
+}
+
+/// Adam's moment and parameter update on flat buffers (`torch.optim.Adam` defaults).
+pub fn adam(params: &mut Tensor, grad: &Tensor, m: &mut Tensor, v: &mut Tensor, t: i64, lr: f64) {
+    const B1: f32 = 0.9;
+    const B2: f32 = 0.999;
+    const EPS: f32 = 1e-8;
+    let bc1 = 1.0 - 0.9f64.powi(t as i32);
+    let bc2 = 1.0 - 0.999f64.powi(t as i32);
+    let step = (lr / bc1) as f32;
+    let inv_bc2 = (1.0 / bc2) as f32;
+    let (p, g, m, v) = (data_mut(params), data(grad), data_mut(m), data_mut(v));
+    for i in 0..p.len() {
+        m[i] = B1 * m[i] + (1.0 - B1) * g[i];
+        v[i] = B2 * v[i] + (1.0 - B2) * g[i] * g[i];
+        p[i] -= step * m[i] / ((v[i] * inv_bc2).sqrt() + EPS);
+    }
+}
