@@ -8,6 +8,8 @@
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Rng {
     s: [u64; 4],
+    /// The second value of the last Box-Muller pair, not yet returned.
+    spare: Option<u64>,
 }
 
 fn splitmix64(x: &mut u64) -> u64 {
@@ -29,6 +31,7 @@ impl Rng {
                 splitmix64(&mut x),
                 splitmix64(&mut x),
             ],
+            spare: None,
         }
     }
 
@@ -70,11 +73,17 @@ impl Rng {
         ((self.next_u64() as u128 * n as u128) >> 64) as u64
     }
 
-    /// Standard normal (Box-Muller, one value per call).
+    /// Standard normal (Box-Muller; each pair of uniforms gives two values).
     pub fn normal(&mut self) -> f64 {
+        if let Some(bits) = self.spare.take() {
+            return f64::from_bits(bits);
+        }
         let u1 = 1.0 - self.uniform(); // (0, 1]: ln is finite
         let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        let r = (-2.0 * u1.ln()).sqrt();
+        let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
+        self.spare = Some((r * s).to_bits());
+        r * c
     }
 }
 

@@ -78,29 +78,44 @@ pub fn twin_layers(sizes: &[i64], j: i64) -> Vec<Layer> {
         .collect()
 }
 
-fn weight(params: &Tensor, l: &Layer) -> Tensor {
-    params
-        .narrow(0, l.w, l.n_in * l.n_out)
-        .view([l.n_out, l.n_in])
+/// One network's layers with views of their weights in a flat tensor, made once: the
+/// views share the tensor's storage, so in-place updates of it are seen through them.
+pub struct Net {
+    pub layers: Vec<Layer>,
+    /// Weight `[out, in]` and its transpose `[in, out]`, per layer.
+    w: Vec<Tensor>,
+    wt: Vec<Tensor>,
 }
 
-/// The forward pass: `acts[0]` is the input, `acts[l + 1]` the output of layer `l`
-/// (after its ReLU, except for the last layer).
-pub fn forward(params: &Tensor, layers: &[Layer], x: &Tensor) -> Vec<Tensor> {
+impl Net {
+    pub fn new(flat: &Tensor, layers: Vec<Layer>) -> Self {
+        let _guard = tch::no_grad_guard();
+        let w: Vec<Tensor> = layers
+            .iter()
+            .map(|l| flat.narrow(0, l.w, l.n_in * l.n_out).view([l.n_out, l.n_in]))
+            .collect();
+        let wt = w.iter().map(|w| w.tr()).collect();
+        Self { layers, w, wt }
+    }
+}
+
+/// The forward pass of `net` whose flat parameters are `params`: `acts[0]` is the
+/// input, `acts[l + 1]` the output of layer `l` (after its ReLU, but for the last layer).
+pub fn forward(net: &Net, params: &Tensor, x: &Tensor) -> Vec<Tensor> {
     let _guard = tch::no_grad_guard();
     let p = data(params);
-    let mut acts = Vec::with_capacity(layers.len() + 1);
+    let n = net.layers.len();
+    let mut acts = Vec::with_capacity(n + 1);
     acts.push(x.shallow_clone());
-    for (i, l) in layers.iter().enumerate() {
-        let mut h = acts[i].mm(&weight(params, l).tr());
+    for (i, l) in net.layers.iter().enumerate() {
+        let mut h = acts[i].mm(&net.wt[i]);
         let bias = &p[l.b as usize..(l.b + l.n_out) as usize];
-        let hidden = i + 1 < layers.len();
         for row in data_mut(&mut h).chunks_mut(l.n_out as usize) {
             for (v, b) in row.iter_mut().zip(bias) {
                 *v += b;
-                if hidden && *v < 0.0 {
-                    *v = 0.0;
-                }
+            }
+            if i + 1 < n {
+                row.iter_mut().for_each(|v| *v = v.max(0.0));
             }
         }
         acts.push(h);
@@ -108,24 +123,22 @@ pub fn forward(params: &Tensor, layers: &[Layer], x: &Tensor) -> Vec<Tensor> {
     acts
 }
 
-/// The backward pass of [`forward`] for the output gradient `d_out`: writes the parameter
-/// gradients into `grad` (same layout as the parameters; only these layers' entries) when
-/// `grad` is given, and returns the input gradient when `want_input`.
+/// The backward pass of [`forward`] for the output gradient `d_out`. With `grad` (a
+/// flat tensor of the parameters' layout and `grad_net` its views), writes every entry
+/// of these layers' parameter gradients; with `want_input`, returns the input gradient.
 pub fn backward(
-    params: &Tensor,
-    layers: &[Layer],
+    net: &Net,
     acts: &[Tensor],
     d_out: Tensor,
-    mut grad: Option<&mut Tensor>,
+    mut grad: Option<(&Net, &mut Tensor)>,
     want_input: bool,
 ) -> Option<Tensor> {
     let _guard = tch::no_grad_guard();
     let mut d = d_out;
-    for i in (0..layers.len()).rev() {
-        let l = &layers[i];
-        if let Some(g) = grad.as_deref_mut() {
-            let gw = g.narrow(0, l.w, l.n_in * l.n_out).view([l.n_out, l.n_in]);
-            let _ = d.tr().mm_out(&gw, &acts[i]);
+    for i in (0..net.layers.len()).rev() {
+        let l = &net.layers[i];
+        if let Some((grad_net, g)) = grad.as_mut() {
+            let _ = d.tr().mm_out(&grad_net.w[i], &acts[i]);
             let gb = &mut data_mut(g)[l.b as usize..(l.b + l.n_out) as usize];
             gb.iter_mut().for_each(|v| *v = 0.0);
             for row in data(&d).chunks(l.n_out as usize) {
@@ -135,13 +148,11 @@ pub fn backward(
             }
         }
         if i > 0 || want_input {
-            let mut dp = d.mm(&weight(params, l));
+            let mut dp = d.mm(&net.w[i]);
             if i > 0 {
                 // ReLU: no gradient where the activation was clipped to 0.
                 for (g, a) in data_mut(&mut dp).iter_mut().zip(data(&acts[i])) {
-                    if *a <= 0.0 {
-                        *g = 0.0;
-                    }
+                    *g = if *a > 0.0 { *g } else { 0.0 };
                 }
             }
             d = dp;

@@ -6,8 +6,8 @@
 //! loops for the rest); `tests/gradients.rs` checks them against autograd on
 //! [`GaussianPolicy::sample`] and [`TwinCritic::forward`].
 
-use crate::manual::{self, data, data_mut, mlp_layers, tensor, twin_layers, Layer};
-use crate::nets::{GaussianPolicy, PolicySample, TwinCritic};
+use crate::manual::{self, data, data_mut, mlp_layers, tensor, twin_layers, Net};
+use crate::nets::{GaussianPolicy, TwinCritic};
 use crate::optim::{Adam, Temperature};
 use common::config::{AlgoConfig, NetworkConfig};
 use common::policy::{LOG_STD_MAX, LOG_STD_MIN};
@@ -24,6 +24,21 @@ pub struct SacStats {
     pub mean_q: f64,
     pub log_prob: f64,
     pub temperature: f64,
+}
+
+/// A method's own term in the policy objective (maximized with the Q value), per sample,
+/// with its partial derivatives in the pre-squash sample u ([B, A]) and in log N(u) ([B]).
+pub struct Bonus {
+    pub value: Vec<f32>,
+    pub d_u: Vec<f32>,
+    pub d_log_n: Vec<f32>,
+}
+
+/// What a method sees of a policy sample: the pre-squash u ([B, A], row-major) and
+/// log N(u; mean, std) ([B]).
+pub struct Sampled<'a> {
+    pub u: &'a [f32],
+    pub log_n: &'a [f32],
 }
 
 /// The policy's forward pass and its reparameterized sample, kept for the backward pass.
@@ -49,8 +64,12 @@ pub struct SacAgent {
     pub temperature: Temperature,
     /// The policy's sampling noise.
     pub noise: Rng,
-    actor_layers: Vec<Layer>,
-    critic_layers: [Vec<Layer>; 2],
+    /// Views of the parameters and of the persistent gradient buffers, per network.
+    actor: Net,
+    actor_grad: (Net, Tensor),
+    critics: [Net; 2],
+    targets: [Net; 2],
+    critic_grads: ([Net; 2], Tensor),
     action: usize,
     gamma: f64,
     tau: f64,
@@ -70,14 +89,18 @@ impl SacAgent {
         let policy = GaussianPolicy::new(input, &net.actor_hidden, action, rng);
         let critic = TwinCritic::new(input + action, &net.critic_hidden, rng);
         let target = critic.clone_detached();
+        let actor_layers = mlp_layers(policy.net.sizes());
+        let twin = |j| twin_layers(critic.sizes(), j);
+        let actor_grad = policy.net.params.detach().zeros_like();
+        let critic_grad = critic.params.detach().zeros_like();
         Self {
             policy_opt: Adam::new(&policy.net.params, algo.lr),
             critic_opt: Adam::new(&critic.params, algo.lr),
-            actor_layers: mlp_layers(policy.net.sizes()),
-            critic_layers: [
-                twin_layers(critic.sizes(), 0),
-                twin_layers(critic.sizes(), 1),
-            ],
+            actor: Net::new(&policy.net.params, actor_layers.clone()),
+            actor_grad: (Net::new(&actor_grad, actor_layers), actor_grad),
+            critics: [0, 1].map(|j| Net::new(&critic.params, twin(j))),
+            targets: [0, 1].map(|j| Net::new(&target.params, twin(j))),
+            critic_grads: ([0, 1].map(|j| Net::new(&critic_grad, twin(j))), critic_grad),
             policy,
             critic,
             target,
@@ -92,7 +115,7 @@ impl SacAgent {
     /// a ~ pi(.|x) reparameterized: u = mean + std * eps, a = tanh(u), with
     /// log pi(a|x) = sum(-eps^2 / 2 - log std - ln(2 pi) / 2) - sum 2 (ln 2 - u - softplus(-2u)).
     fn draw(&mut self, x: &Tensor) -> Draw {
-        let acts = manual::forward(&self.policy.net.params, &self.actor_layers, x);
+        let acts = manual::forward(&self.actor, &self.policy.net.params, x);
         let out = data(acts.last().expect("output layer"));
         let n = self.action;
         let rows = out.len() / (2 * n);
@@ -129,37 +152,51 @@ impl SacAgent {
         d
     }
 
-    fn as_sample(&self, d: &Draw, with_grad: bool) -> PolicySample {
-        let rows = d.log_n.len();
-        PolicySample {
-            action: tensor(&d.a, rows, self.action),
-            u: tensor(&d.u, rows, self.action).set_requires_grad(with_grad),
-            log_prob: tensor(&d.log_prob, rows, 1),
-            gaussian_log_prob: tensor(&d.log_n, rows, 1).set_requires_grad(with_grad),
-        }
+    fn actions(&self, d: &Draw) -> Tensor {
+        tensor(&d.a, d.log_n.len(), self.action)
     }
 
-    /// Both critics of `net` on inputs (x, a): their forward passes and values [B] each.
-    fn twin(&self, params: &Tensor, xa: &Tensor) -> [(Vec<Tensor>, Vec<f32>); 2] {
+    /// The policy's Gaussian at inputs `x`, without gradients: mean and clamped log-std,
+    /// each [B, A] row-major.
+    pub fn gaussian(&self, x: &Tensor) -> (Vec<f32>, Vec<f32>) {
+        let acts = manual::forward(&self.actor, &self.policy.net.params, x);
+        let out = data(acts.last().expect("output layer"));
+        let n = self.action;
+        let (mut mean, mut log_std) = (Vec::with_capacity(out.len() / 2), Vec::with_capacity(out.len() / 2));
+        for row in out.chunks(2 * n) {
+            mean.extend_from_slice(&row[..n]);
+            log_std.extend(row[n..].iter().map(|v| v.clamp(LOG_STD_MIN, LOG_STD_MAX)));
+        }
+        (mean, log_std)
+    }
+
+    /// Both critics (`target` or online) on inputs (x, a): forward passes and values [B].
+    fn twin(&self, target: bool, xa: &Tensor) -> [(Vec<Tensor>, Vec<f32>); 2] {
+        let (nets, params) = if target {
+            (&self.targets, &self.target.params)
+        } else {
+            (&self.critics, &self.critic.params)
+        };
         [0, 1].map(|j| {
-            let acts = manual::forward(params, &self.critic_layers[j], xa);
+            let acts = manual::forward(&nets[j], params, xa);
             let q = data(acts.last().expect("output layer")).to_vec();
             (acts, q)
         })
     }
 
     /// The soft value of next inputs under the targets, without gradients:
-    /// `min_j Qbar_j(x', a') - w log pi(a'|x')` with `a' ~ pi(.|x')`; also the sample.
-    pub fn soft_target_value(&mut self, x2: &Tensor) -> (Tensor, PolicySample) {
+    /// `min_j Qbar_j(x', a') - w log pi(a'|x')` with `a' ~ pi(.|x')`; `extra` may add a
+    /// method's term evaluated at the same sample a' (EBE-AC's information bonus).
+    pub fn soft_target_value(&mut self, x2: &Tensor, extra: impl FnOnce(Sampled) -> Option<Vec<f32>>) -> Tensor {
         let d = self.draw(x2);
-        let sample = self.as_sample(&d, false);
-        let xa = Tensor::cat(&[x2, &sample.action], 1);
-        let [(_, q0), (_, q1)] = self.twin(&self.target.params, &xa);
+        let xa = Tensor::cat(&[x2, &self.actions(&d)], 1);
+        let [(_, q0), (_, q1)] = self.twin(true, &xa);
         let w = self.temperature.value() as f32;
-        let v: Vec<f32> = (0..q0.len())
-            .map(|b| q0[b].min(q1[b]) - w * d.log_prob[b])
-            .collect();
-        (tensor(&v, v.len(), 1), sample)
+        let mut v: Vec<f32> = (0..q0.len()).map(|b| q0[b].min(q1[b]) - w * d.log_prob[b]).collect();
+        if let Some(e) = extra(Sampled { u: &d.u, log_n: &d.log_n }) {
+            v.iter_mut().zip(e).for_each(|(v, e)| *v += e);
+        }
+        tensor(&v, v.len(), 1)
     }
 
     /// The TD target `y = r + gamma (1 - d) v(s')`.
@@ -175,14 +212,15 @@ impl SacAgent {
     }
 
     /// The gradient of the critic loss of [`Self::update_critic`], the loss and mean Q.
-    pub fn critic_gradient(&self, x: &Tensor, a: &Tensor, y: &Tensor) -> (Tensor, f64, f64) {
+    pub fn critic_gradient(&mut self, x: &Tensor, a: &Tensor, y: &Tensor) -> (Tensor, f64, f64) {
         let xa = Tensor::cat(&[x, a], 1);
         let y = y.contiguous();
         let y = data(&y);
         let rows = y.len();
-        let mut grad = self.critic.params.detach().zeros_like();
         let (mut loss, mut sum_q) = (0.0f64, 0.0f64);
-        for (j, (acts, q)) in self.twin(&self.critic.params, &xa).into_iter().enumerate() {
+        let passes = self.twin(false, &xa);
+        let (grad_nets, grad) = &mut self.critic_grads;
+        for (j, (acts, q)) in passes.into_iter().enumerate() {
             let mut dq = vec![0.0f32; rows];
             for b in 0..rows {
                 let e = q[b] - y[b];
@@ -190,27 +228,19 @@ impl SacAgent {
                 sum_q += q[b] as f64;
                 dq[b] = 2.0 * e / rows as f32;
             }
-            let layers = &self.critic_layers[j];
-            manual::backward(
-                &self.critic.params,
-                layers,
-                &acts,
-                tensor(&dq, rows, 1),
-                Some(&mut grad),
-                false,
-            );
+            let grad = Some((&grad_nets[j], &mut *grad));
+            manual::backward(&self.critics[j], &acts, tensor(&dq, rows, 1), grad, false);
         }
-        (grad, loss, sum_q / (2 * rows) as f64)
+        (grad.shallow_clone(), loss, sum_q / (2 * rows) as f64)
     }
 
     /// The policy minimizes `mean(w log pi(a~|x) - bonus(a~) - min_j Q_j(x, a~))` with `a~`
     /// reparameterized and the critics held fixed. `bonus` may add a method's own term
-    /// (EBE-AC's information bonus) as a differentiable function of the sample's `u` and
-    /// `gaussian_log_prob`, which then carry gradients. Returns (loss, mean log pi).
+    /// (EBE-AC's information bonus) with its derivatives. Returns (loss, mean log pi).
     pub fn update_policy(
         &mut self,
         x: &Tensor,
-        bonus: impl FnOnce(&PolicySample) -> Option<Tensor>,
+        bonus: impl FnOnce(Sampled) -> Option<Bonus>,
     ) -> (f64, f64) {
         let (grad, loss, log_prob) = self.policy_gradient(x, bonus);
         self.policy_opt.step(&mut self.policy.net.params, &grad);
@@ -222,32 +252,22 @@ impl SacAgent {
     pub fn policy_gradient(
         &mut self,
         x: &Tensor,
-        bonus: impl FnOnce(&PolicySample) -> Option<Tensor>,
+        bonus: impl FnOnce(Sampled) -> Option<Bonus>,
     ) -> (Tensor, f64, f64) {
         let d = self.draw(x);
-        let sample = self.as_sample(&d, true);
         let (rows, n) = (d.log_n.len(), self.action);
         let w = self.temperature.value() as f32;
         let g = 1.0 / rows as f32;
 
-        // d(bonus)/du and d(bonus)/d log N through autograd on the bonus alone.
         let (mut bonus_sum, mut gu, mut gl) = (0.0f64, vec![0.0f32; rows * n], vec![0.0f32; rows]);
-        if let Some(b) = bonus(&sample) {
-            let total = b.sum(tch::Kind::Float);
-            bonus_sum = total.double_value(&[]);
-            let grads = Tensor::run_backward(
-                &[&total],
-                &[&sample.u, &sample.gaussian_log_prob],
-                false,
-                false,
-            );
-            gu = data(&grads[0].contiguous()).to_vec();
-            gl = data(&grads[1].contiguous()).to_vec();
+        if let Some(b) = bonus(Sampled { u: &d.u, log_n: &d.log_n }) {
+            bonus_sum = b.value.iter().map(|&v| v as f64).sum();
+            (gu, gl) = (b.d_u, b.d_log_n);
         }
 
         // The critics at (x, a~): d(-min_j Q_j)/da through the critic that is smaller.
-        let xa = Tensor::cat(&[x, &sample.action], 1);
-        let passes = self.twin(&self.critic.params, &xa);
+        let xa = Tensor::cat(&[x, &self.actions(&d)], 1);
+        let passes = self.twin(false, &xa);
         let x_dim = x.size()[1] as usize;
         let mut da = vec![0.0f32; rows * n];
         let mut sum_q = 0.0f64;
@@ -267,15 +287,8 @@ impl SacAgent {
                     }
                 })
                 .collect();
-            let d_in = manual::backward(
-                &self.critic.params,
-                &self.critic_layers[j],
-                acts,
-                tensor(&dq, rows, 1),
-                None,
-                true,
-            )
-            .expect("input gradient");
+            let d_in = manual::backward(&self.critics[j], acts, tensor(&dq, rows, 1), None, true)
+                .expect("input gradient");
             for (b, row) in data(&d_in).chunks(x_dim + n).enumerate() {
                 for i in 0..n {
                     da[b * n + i] += row[x_dim + i];
@@ -304,15 +317,9 @@ impl SacAgent {
                 };
             }
         }
-        let mut grad = self.policy.net.params.detach().zeros_like();
-        manual::backward(
-            &self.policy.net.params,
-            &self.actor_layers,
-            &d.acts,
-            tensor(&d_out, rows, 2 * n),
-            Some(&mut grad),
-            false,
-        );
+        let (grad_net, grad) = &mut self.actor_grad;
+        manual::backward(&self.actor, &d.acts, tensor(&d_out, rows, 2 * n), Some((grad_net, grad)), false);
+        let grad = grad.shallow_clone();
         let loss = (w as f64 * sum_logp - sum_q - bonus_sum) / rows as f64;
         (grad, loss, sum_logp / rows as f64)
     }
@@ -335,7 +342,7 @@ impl SacAgent {
         not_done: &Tensor,
         x2: &Tensor,
     ) -> SacStats {
-        let (v2, _) = self.soft_target_value(x2);
+        let v2 = self.soft_target_value(x2, |_| None);
         let y = self.td_target(reward, not_done, &v2);
         let (critic_loss, mean_q) = self.update_critic(x, a, &y);
         let (actor_loss, log_prob) = self.update_policy(x, |_| None);

@@ -1,10 +1,10 @@
 //! The hand-written passes of the SAC pieces against libtorch's autograd on the plain
 //! (readable) networks: same losses, same gradients.
 
-use common::config::{AlgoConfig, Config, NetworkConfig};
+use common::config::{AlgoConfig, NetworkConfig};
 use common::Rng;
 use learner::methods::ebe_ac::information;
-use learner::nets::TwinCritic;
+use learner::nets::{gaussian_log_prob, TwinCritic};
 use learner::optim::Temperature;
 use learner::sac::SacAgent;
 use tch::{Kind, Tensor};
@@ -14,6 +14,14 @@ fn randn(rng: &mut Rng, rows: i64, cols: i64, scale: f64) -> Tensor {
         .map(|_| (scale * rng.normal()) as f32)
         .collect();
     Tensor::from_slice(&v).view([rows, cols])
+}
+
+/// The mixture information bonus written with tensor ops, for autograd.
+fn information_reference(plain: &SacAgent, eps: f64, x_s: &Tensor, u: &Tensor, log_n_z: &Tensor) -> Tensor {
+    let (mean, log_std) = plain.policy.distribution_with(&plain.policy.net.params.detach(), x_s);
+    let log_n_s = gaussian_log_prob(u, &mean, &log_std);
+    let mixture = Tensor::cat(&[&log_n_s + (1.0 - eps).ln(), log_n_z + eps.ln()], 1).logsumexp(1, true);
+    log_n_z - mixture
 }
 
 fn close(a: &Tensor, b: &Tensor, what: &str) {
@@ -44,7 +52,7 @@ fn agent(hidden: Vec<usize>) -> SacAgent {
 #[test]
 fn critic_gradient_matches_autograd() {
     for hidden in [vec![16], vec![16, 8]] {
-        let a = agent(hidden);
+        let mut a = agent(hidden);
         let mut rng = Rng::new(4);
         let (x, act, y) = (
             randn(&mut rng, 64, 9, 1.0),
@@ -66,7 +74,7 @@ fn critic_gradient_matches_autograd() {
 #[test]
 fn policy_gradient_matches_autograd_with_and_without_a_bonus() {
     let mut a = agent(vec![16]);
-    let mut plain = agent(vec![16]);
+    let plain = agent(vec![16]);
     let mut rng = Rng::new(5);
     let x = randn(&mut rng, 128, 9, 1.0);
     for with_bonus in [false, true] {
@@ -80,31 +88,14 @@ fn policy_gradient_matches_autograd_with_and_without_a_bonus() {
         let mut objective = &s.log_prob * 0.3 - q;
         let x_s = x.shallow_clone(); // pi_s of the same input size here
         if with_bonus {
-            let i = information(
-                &plain,
-                common::config::MiEstimator::Mixture,
-                0.1,
-                &x_s,
-                &s.u,
-                &s.gaussian_log_prob,
-            );
-            objective = objective - i;
+            objective = objective - information_reference(&plain, 0.1, &x_s, &s.u, &s.gaussian_log_prob);
         }
         let reference = objective.mean(Kind::Float);
         let auto = Tensor::run_backward(&[&reference], &[&a.policy.net.params], false, false);
 
-        let plain_ref = &mut plain;
+        let mixture = common::config::MiEstimator::Mixture;
         let (grad, loss, _) = a.policy_gradient(&x, |sample| {
-            with_bonus.then(|| {
-                information(
-                    plain_ref,
-                    common::config::MiEstimator::Mixture,
-                    0.1,
-                    &x_s,
-                    &sample.u,
-                    &sample.gaussian_log_prob,
-                )
-            })
+            with_bonus.then(|| information(&plain, mixture, 0.1, &x_s, sample))
         });
         assert!(
             (loss - reference.double_value(&[])).abs() < 1e-4 * loss.abs().max(1.0),
@@ -132,8 +123,6 @@ fn soft_target_value_matches_the_networks() {
     let s = a.policy.sample(&x2, &mut noise);
     let q = TwinCritic::min(&a.target.forward(&Tensor::cat(&[&x2, &s.action], 1)));
     let want = (q - &s.log_prob * 0.3).detach();
-    let (v, sample) = a.soft_target_value(&x2);
+    let v = a.soft_target_value(&x2, |_| None);
     close(&v, &want, "soft value");
-    close(&sample.log_prob, &s.log_prob.detach(), "log pi");
-    let _ = Config::default();
 }

@@ -103,7 +103,7 @@ fn td_targets_bootstrap_truncations_not_terminals() {
     truncated.truncated = true;
     let b = Batch::new(&[terminal, truncated], &dims);
     assert_eq!(values(&b.not_done), vec![0.0, 1.0]);
-    let mut a = agent(3);
+    let a = agent(3);
     let v2 = Tensor::from_slice(&[10.0f32, 10.0]).view([2, 1]);
     let y = values(&a.td_target(&b.reward, &b.not_done, &v2));
     assert_eq!(y[0], 1.0, "terminal: no bootstrap");
@@ -112,11 +112,7 @@ fn td_targets_bootstrap_truncations_not_terminals() {
         "truncated: bootstrap, {}",
         y[1]
     );
-    // The soft value itself: min of the twin targets minus w log pi.
-    let (v, next) = a.soft_target_value(&b.s2);
-    let q = a.target.forward(&Tensor::cat(&[&b.s2, &next.action], 1));
-    let want = values(&(q.amin(0, false).unsqueeze(-1) - &next.log_prob * 0.2));
-    assert_eq!(values(&v), want);
+    // The soft value itself is checked against the networks in tests/gradients.rs.
 }
 
 #[test]

@@ -20,8 +20,7 @@
 use super::diayn::Skills;
 use super::{agent_state, export, load_agent, temperature, ExportedPolicy, Learner, Stats};
 use crate::batch::{input, Batch, Dims};
-use crate::nets::gaussian_log_prob;
-use crate::sac::SacAgent;
+use crate::sac::{Bonus, SacAgent, Sampled};
 use common::config::{Config, Epsilon, MiEstimator, TemperatureSetting};
 use common::Rng;
 use std::collections::BTreeMap;
@@ -66,29 +65,52 @@ impl EbeAc {
     }
 }
 
-/// The information bonus i at pre-squash actions `u` drawn from pi_z, given log N_z(u)
-/// (carrying pi_z's gradient) and pi_s's inputs `x_s`; pi_s's parameters are detached.
-pub fn information(
-    plain: &SacAgent,
-    estimator: MiEstimator,
-    eps: f64,
-    x_s: &Tensor,
-    u: &Tensor,
-    log_n_z: &Tensor,
-) -> Tensor {
-    let params = plain.policy.net.params.detach();
-    let (mean, log_std) = plain.policy.distribution_with(&params, x_s);
-    let log_n_s = gaussian_log_prob(u, &mean, &log_std);
-    match estimator {
-        MiEstimator::Kl => log_n_z - log_n_s,
-        MiEstimator::Mixture => {
-            // log pi_b = logsumexp(log(1 - eps) + log pi_s, log eps + log pi_z)
-            let log_b = Tensor::cat(&[&log_n_s + (1.0 - eps).ln(), log_n_z + eps.ln()], 1)
-                .logsumexp(1, true);
-            log_n_z - log_b
+/// The information bonus i at pre-squash samples `u` of pi_z (with log N_z(u) = `log_n_z`),
+/// pi_s taken at its inputs `x_s` with its parameters held fixed; with the derivatives
+/// of i in u and in log N_z, which carry the gradient into pi_z only:
+///   mixture: i = log N_z - logsumexp(log(1-eps) + log N_s(u), log eps + log N_z)
+///            di/dlog N_z = p_s,  di/du = p_s (u - mu_s) / sigma_s^2,
+///            p_s = (1-eps) N_s / ((1-eps) N_s + eps N_z), the posterior of "pi_s acted";
+///   kl:      i = log N_z - log N_s,  di/dlog N_z = 1,  di/du = (u - mu_s) / sigma_s^2.
+/// (The tanh corrections of both densities are the same function of u and cancel.)
+pub fn information(plain: &SacAgent, estimator: MiEstimator, eps: f64, x_s: &Tensor, s: Sampled) -> Bonus {
+    let (mean, log_std) = plain.gaussian(x_s);
+    let rows = s.log_n.len();
+    let n = s.u.len() / rows.max(1);
+    let (log_keep, log_eps) = ((1.0 - eps).ln() as f32, eps.ln() as f32);
+    let mut b = Bonus {
+        value: Vec::with_capacity(rows),
+        d_u: Vec::with_capacity(rows * n),
+        d_log_n: Vec::with_capacity(rows),
+    };
+    for r in 0..rows {
+        let k = r * n..(r + 1) * n;
+        let mut log_n_s = 0.0f32;
+        for i in k.clone() {
+            let z = (s.u[i] - mean[i]) * (-log_std[i]).exp();
+            log_n_s += -0.5 * z * z - log_std[i] - HALF_LOG_2PI;
+        }
+        let log_n_z = s.log_n[r];
+        let (weight, value) = match estimator {
+            MiEstimator::Kl => (1.0, log_n_z - log_n_s),
+            MiEstimator::Mixture => {
+                let (a, z) = (log_keep + log_n_s, log_eps + log_n_z);
+                let top = a.max(z);
+                let lse = top + ((a - top).exp() + (z - top).exp()).ln();
+                ((a - lse).exp(), log_n_z - lse)
+            }
+        };
+        b.value.push(value);
+        b.d_log_n.push(weight);
+        for i in k {
+            b.d_u.push(weight * (s.u[i] - mean[i]) * (-2.0 * log_std[i]).exp());
         }
     }
+    b
 }
+
+/// ln(2 pi) / 2.
+const HALF_LOG_2PI: f32 = 0.918_938_5;
 
 impl Learner for EbeAc {
     fn update(&mut self, b: &Batch) -> Stats {
@@ -115,43 +137,32 @@ impl Learner for EbeAc {
         };
 
         // 1. SAC step of Q_s, pi_s, w_s.
-        let (v2_s, _) = self.plain.soft_target_value(&x_s2);
+        let v2_s = self.plain.soft_target_value(&x_s2, |_| None);
         let y_s = self.plain.td_target(&reward, &b.not_done, &v2_s);
         let (critic_loss, mean_q) = self.plain.update_critic(&x_s, &b.a, &y_s);
         let (actor_loss, log_prob) = self.plain.update_policy(&x_s, |_| None);
         self.plain.temperature.update(log_prob);
 
-        // 2. Q_z with the information bonus in its soft value.
-        let (v2_z, next) = self.heur.soft_target_value(&x_z2);
+        // 2. Q_z with the information bonus in its soft value:
+        //    v_z(s') = min_j Qbar_z^j(s', z', a') + beta i(s', a') - w_z log pi_z(a'|s', z').
         let (plain, estimator, eps, beta) = (&self.plain, self.estimator, self.eps_now, self.beta);
-        let i2 = tch::no_grad(|| {
-            information(
-                plain,
-                estimator,
-                eps,
-                &x_s2,
-                &next.u,
-                &next.gaussian_log_prob,
-            )
+        let v2_z = self.heur.soft_target_value(&x_z2, |next| {
+            let i = information(plain, estimator, eps, &x_s2, next);
+            Some(i.value.iter().map(|v| beta as f32 * v).collect())
         });
-        let y_z = self
-            .heur
-            .td_target(&reward, &b.not_done, &(v2_z + &i2 * beta));
+        let y_z = self.heur.td_target(&reward, &b.not_done, &v2_z);
         let (critic_z_loss, mean_q_z) = self.heur.update_critic(&x_z, &b.a, &y_z);
 
         // 3. pi_z maximizes Q_z + beta i - w_z log pi_z.
         let mut mi = 0.0;
         let (actor_z_loss, log_prob_z) = self.heur.update_policy(&x_z, |sample| {
-            let i = information(
-                plain,
-                estimator,
-                eps,
-                &x_s,
-                &sample.u,
-                &sample.gaussian_log_prob,
-            );
-            mi = i.mean(Kind::Float).double_value(&[]);
-            Some(i * beta)
+            let mut i = information(plain, estimator, eps, &x_s, sample);
+            mi = i.value.iter().map(|&v| v as f64).sum::<f64>() / i.value.len().max(1) as f64;
+            let beta = beta as f32;
+            for v in i.value.iter_mut().chain(&mut i.d_u).chain(&mut i.d_log_n) {
+                *v *= beta;
+            }
+            Some(i)
         });
 
         // 4. w_z.
@@ -231,67 +242,52 @@ mod tests {
         EbeAc::new(&cfg, d, &mut Rng::new(7))
     }
 
+    fn random(rng: &mut Rng, n: usize, scale: f64) -> Vec<f32> {
+        (0..n).map(|_| (scale * rng.normal()) as f32).collect()
+    }
+
     #[test]
     fn information_is_bounded_by_minus_log_epsilon() {
-        tch::manual_seed(1);
         let e = ebe(MiEstimator::Mixture);
+        let mut rng = Rng::new(1);
         for eps in [0.05, 0.1, 0.5] {
-            let x_s = Tensor::randn([512, 6], (Kind::Float, tch::Device::Cpu)) * 3.0;
-            let x_z = Tensor::cat(
-                &[
-                    &x_s,
-                    &Tensor::randn([512, 3], (Kind::Float, tch::Device::Cpu)),
-                ],
-                1,
-            );
-            let s = e.heur.policy.sample(&x_z, &mut Rng::new(5));
-            let i = information(
-                &e.plain,
-                MiEstimator::Mixture,
-                eps,
-                &x_s,
-                &s.u,
-                &s.gaussian_log_prob,
-            );
-            let max = i.max().double_value(&[]);
-            assert!(
-                max <= -eps.ln() + 1e-5,
-                "eps {eps}: max i {max} > {}",
-                -eps.ln()
-            );
-            // Random u far from pi_z's samples too.
-            let u = Tensor::randn([512, 2], (Kind::Float, tch::Device::Cpu)) * 5.0;
-            let (m, ls) = e.heur.policy.distribution(&x_z);
-            let lz = gaussian_log_prob(&u, &m, &ls);
-            let i = information(&e.plain, MiEstimator::Mixture, eps, &x_s, &u, &lz);
-            assert!(i.max().double_value(&[]) <= -eps.ln() + 1e-5);
+            let x_s = Tensor::from_slice(&random(&mut rng, 512 * 6, 3.0)).view([512, 6]);
+            let u = random(&mut rng, 512 * 2, 5.0);
+            let log_n = random(&mut rng, 512, 20.0);
+            let i = information(&e.plain, MiEstimator::Mixture, eps, &x_s, Sampled { u: &u, log_n: &log_n });
+            let max = i.value.iter().cloned().fold(f32::MIN, f32::max) as f64;
+            assert!(max <= -eps.ln() + 1e-5, "eps {eps}: max i {max} > {}", -eps.ln());
+            assert!(i.d_log_n.iter().all(|&p| (0.0..=1.0).contains(&p)), "a posterior weight");
         }
     }
 
     #[test]
-    fn information_gradients_reach_pi_z_only() {
+    fn information_derivatives_match_finite_differences() {
+        // The derivatives are what carries the gradient into pi_z (pi_s is held fixed:
+        // `information` reads pi_s's parameters and returns no gradient for them).
         for estimator in [MiEstimator::Mixture, MiEstimator::Kl] {
             let e = ebe(estimator);
-            let x_s = Tensor::randn([64, 6], (Kind::Float, tch::Device::Cpu));
-            let x_z = Tensor::cat(
-                &[
-                    &x_s,
-                    &Tensor::randn([64, 3], (Kind::Float, tch::Device::Cpu)),
-                ],
-                1,
-            );
-            let s = e.heur.policy.sample(&x_z, &mut Rng::new(5));
-            let i = information(&e.plain, estimator, 0.1, &x_s, &s.u, &s.gaussian_log_prob);
-            i.sum(Kind::Float).backward();
-            let gz = e.heur.policy.net.params.grad();
-            assert!(
-                gz.defined() && gz.abs().sum(Kind::Float).double_value(&[]) > 0.0,
-                "{estimator:?}"
-            );
-            assert!(
-                !e.plain.policy.net.params.grad().defined(),
-                "pi_s got a gradient ({estimator:?})"
-            );
+            let mut rng = Rng::new(2);
+            let x_s = Tensor::from_slice(&random(&mut rng, 8 * 6, 1.0)).view([8, 6]);
+            let u = random(&mut rng, 16, 1.0);
+            let log_n = random(&mut rng, 8, 1.0);
+            let at = |u: &[f32], l: &[f32]| information(&e.plain, estimator, 0.1, &x_s, Sampled { u, log_n: l });
+            let base = at(&u, &log_n);
+            let h = 1e-2f32;
+            for k in 0..16 {
+                let (mut up, mut dn) = (u.clone(), u.clone());
+                up[k] += h;
+                dn[k] -= h;
+                let fd = (at(&up, &log_n).value[k / 2] - at(&dn, &log_n).value[k / 2]) / (2.0 * h);
+                assert!((fd - base.d_u[k]).abs() < 2e-3, "{estimator:?} d_u[{k}]: {fd} vs {}", base.d_u[k]);
+            }
+            for r in 0..8 {
+                let (mut up, mut dn) = (log_n.clone(), log_n.clone());
+                up[r] += h;
+                dn[r] -= h;
+                let fd = (at(&u, &up).value[r] - at(&u, &dn).value[r]) / (2.0 * h);
+                assert!((fd - base.d_log_n[r]).abs() < 2e-3, "{estimator:?} d_log_n[{r}]");
+            }
         }
     }
 
@@ -328,6 +324,7 @@ mod tests {
             let stats = e.update(&Batch::new(&ts, &d));
             assert!(stats.iter().all(|(_, v)| v.is_finite()), "{stats:?}");
             let mi = stats.iter().find(|(k, _)| *k == "mi").unwrap().1;
+            assert!(mi.is_finite());
             assert!(mi <= -(0.1f64.ln()) + 1e-6);
             assert_eq!(e.policies().len(), 2, "pi_s and pi_z are broadcast");
             assert_eq!(
