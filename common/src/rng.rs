@@ -73,17 +73,21 @@ impl Rng {
         ((self.next_u64() as u128 * n as u128) >> 64) as u64
     }
 
-    /// Standard normal (Box-Muller; each pair of uniforms gives two values).
+    /// Standard normal (Marsaglia's polar method: two values per accepted pair, no trig).
     pub fn normal(&mut self) -> f64 {
         if let Some(bits) = self.spare.take() {
             return f64::from_bits(bits);
         }
-        let u1 = 1.0 - self.uniform(); // (0, 1]: ln is finite
-        let u2 = self.uniform();
-        let r = (-2.0 * u1.ln()).sqrt();
-        let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
-        self.spare = Some((r * s).to_bits());
-        r * c
+        loop {
+            let x = 2.0 * self.uniform() - 1.0;
+            let y = 2.0 * self.uniform() - 1.0;
+            let r2 = x * x + y * y;
+            if r2 > 0.0 && r2 < 1.0 {
+                let f = (-2.0 * r2.ln() / r2).sqrt();
+                self.spare = Some((y * f).to_bits());
+                return x * f;
+            }
+        }
     }
 }
 

@@ -92,7 +92,10 @@ impl Net {
         let _guard = tch::no_grad_guard();
         let w: Vec<Tensor> = layers
             .iter()
-            .map(|l| flat.narrow(0, l.w, l.n_in * l.n_out).view([l.n_out, l.n_in]))
+            .map(|l| {
+                flat.narrow(0, l.w, l.n_in * l.n_out)
+                    .view([l.n_out, l.n_in])
+            })
             .collect();
         let wt = w.iter().map(|w| w.tr()).collect();
         Self { layers, w, wt }

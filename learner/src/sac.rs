@@ -113,7 +113,7 @@ impl SacAgent {
     }
 
     /// a ~ pi(.|x) reparameterized: u = mean + std * eps, a = tanh(u), with
-    /// log pi(a|x) = sum(-eps^2 / 2 - log std - ln(2 pi) / 2) - sum 2 (ln 2 - u - softplus(-2u)).
+    /// log pi(a|x) = sum(-eps^2 / 2 - log std - ln(2 pi) / 2) - sum log(1 - tanh(u)^2).
     fn draw(&mut self, x: &Tensor) -> Draw {
         let acts = manual::forward(&self.actor, &self.policy.net.params, x);
         let out = data(acts.last().expect("output layer"));
@@ -137,11 +137,12 @@ impl SacAgent {
                 let std = log_std.exp();
                 let eps = self.noise.normal() as f32;
                 let u = row[i] + std * eps;
+                let a = tanh(u);
                 log_n += -0.5 * eps * eps - log_std - HALF_LOG_2PI;
-                log_det += 2.0 * (std::f32::consts::LN_2 - u - softplus(-2.0 * u));
+                log_det += log_one_minus_tanh_squared(u, a);
                 d.eps.push(eps);
                 d.u.push(u);
-                d.a.push(u.tanh());
+                d.a.push(a);
                 d.std.push(std);
                 d.raw_log_std.push(raw);
             }
@@ -162,7 +163,10 @@ impl SacAgent {
         let acts = manual::forward(&self.actor, &self.policy.net.params, x);
         let out = data(acts.last().expect("output layer"));
         let n = self.action;
-        let (mut mean, mut log_std) = (Vec::with_capacity(out.len() / 2), Vec::with_capacity(out.len() / 2));
+        let (mut mean, mut log_std) = (
+            Vec::with_capacity(out.len() / 2),
+            Vec::with_capacity(out.len() / 2),
+        );
         for row in out.chunks(2 * n) {
             mean.extend_from_slice(&row[..n]);
             log_std.extend(row[n..].iter().map(|v| v.clamp(LOG_STD_MIN, LOG_STD_MAX)));
@@ -187,13 +191,22 @@ impl SacAgent {
     /// The soft value of next inputs under the targets, without gradients:
     /// `min_j Qbar_j(x', a') - w log pi(a'|x')` with `a' ~ pi(.|x')`; `extra` may add a
     /// method's term evaluated at the same sample a' (EBE-AC's information bonus).
-    pub fn soft_target_value(&mut self, x2: &Tensor, extra: impl FnOnce(Sampled) -> Option<Vec<f32>>) -> Tensor {
+    pub fn soft_target_value(
+        &mut self,
+        x2: &Tensor,
+        extra: impl FnOnce(Sampled) -> Option<Vec<f32>>,
+    ) -> Tensor {
         let d = self.draw(x2);
         let xa = Tensor::cat(&[x2, &self.actions(&d)], 1);
         let [(_, q0), (_, q1)] = self.twin(true, &xa);
         let w = self.temperature.value() as f32;
-        let mut v: Vec<f32> = (0..q0.len()).map(|b| q0[b].min(q1[b]) - w * d.log_prob[b]).collect();
-        if let Some(e) = extra(Sampled { u: &d.u, log_n: &d.log_n }) {
+        let mut v: Vec<f32> = (0..q0.len())
+            .map(|b| q0[b].min(q1[b]) - w * d.log_prob[b])
+            .collect();
+        if let Some(e) = extra(Sampled {
+            u: &d.u,
+            log_n: &d.log_n,
+        }) {
             v.iter_mut().zip(e).for_each(|(v, e)| *v += e);
         }
         tensor(&v, v.len(), 1)
@@ -260,7 +273,10 @@ impl SacAgent {
         let g = 1.0 / rows as f32;
 
         let (mut bonus_sum, mut gu, mut gl) = (0.0f64, vec![0.0f32; rows * n], vec![0.0f32; rows]);
-        if let Some(b) = bonus(Sampled { u: &d.u, log_n: &d.log_n }) {
+        if let Some(b) = bonus(Sampled {
+            u: &d.u,
+            log_n: &d.log_n,
+        }) {
             bonus_sum = b.value.iter().map(|&v| v as f64).sum();
             (gu, gl) = (b.d_u, b.d_log_n);
         }
@@ -318,7 +334,13 @@ impl SacAgent {
             }
         }
         let (grad_net, grad) = &mut self.actor_grad;
-        manual::backward(&self.actor, &d.acts, tensor(&d_out, rows, 2 * n), Some((grad_net, grad)), false);
+        manual::backward(
+            &self.actor,
+            &d.acts,
+            tensor(&d_out, rows, 2 * n),
+            Some((grad_net, grad)),
+            false,
+        );
         let grad = grad.shallow_clone();
         let loss = (w as f64 * sum_logp - sum_q - bonus_sum) / rows as f64;
         (grad, loss, sum_logp / rows as f64)
@@ -358,11 +380,42 @@ impl SacAgent {
     }
 }
 
-/// ln(1 + e^x), stable for large |x|.
-fn softplus(x: f32) -> f32 {
-    if x > 20.0 {
-        x
+/// tanh through one exp (glibc's tanhf is 3x slower); absolute error below 2e-7 (f32 resolves 6e-8 near 1).
+fn tanh(u: f32) -> f32 {
+    let e = (2.0 * u.clamp(-15.0, 15.0)).exp();
+    (e - 1.0) / (e + 1.0)
+}
+
+/// log(1 - tanh(u)^2) given a = tanh(u): directly where 1 - a^2 is well resolved in f32
+/// (|u| < 2, 1 - a^2 > 0.07), else the stable 2 (ln 2 - |u| - log1p(e^(-2|u|))) with
+/// log1p by its series (e^(-2|u|) < 0.02: error < 1e-7).
+fn log_one_minus_tanh_squared(u: f32, a: f32) -> f32 {
+    let m = u.abs();
+    if m < 2.0 {
+        ((1.0 - a) * (1.0 + a)).ln()
     } else {
-        x.exp().ln_1p()
+        let t = (-2.0 * m).exp();
+        2.0 * (std::f32::consts::LN_2 - m - t * (1.0 - t * (0.5 - t / 3.0)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn log_one_minus_tanh_squared_is_accurate_everywhere() {
+        for k in -400..=400 {
+            let u = k as f32 * 0.05;
+            let m = (u as f64).abs();
+            let exact = 2.0 * (std::f64::consts::LN_2 - m - (-2.0 * m).exp().ln_1p());
+            let ours = super::log_one_minus_tanh_squared(u, super::tanh(u)) as f64;
+            assert!(
+                (super::tanh(u) as f64 - (u as f64).tanh()).abs() < 2e-7,
+                "tanh({u})"
+            );
+            assert!(
+                (ours - exact).abs() < 2e-6 * (1.0 + exact.abs()),
+                "u {u}: {ours} vs {exact}"
+            );
+        }
     }
 }

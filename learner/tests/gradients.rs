@@ -17,10 +17,19 @@ fn randn(rng: &mut Rng, rows: i64, cols: i64, scale: f64) -> Tensor {
 }
 
 /// The mixture information bonus written with tensor ops, for autograd.
-fn information_reference(plain: &SacAgent, eps: f64, x_s: &Tensor, u: &Tensor, log_n_z: &Tensor) -> Tensor {
-    let (mean, log_std) = plain.policy.distribution_with(&plain.policy.net.params.detach(), x_s);
+fn information_reference(
+    plain: &SacAgent,
+    eps: f64,
+    x_s: &Tensor,
+    u: &Tensor,
+    log_n_z: &Tensor,
+) -> Tensor {
+    let (mean, log_std) = plain
+        .policy
+        .distribution_with(&plain.policy.net.params.detach(), x_s);
     let log_n_s = gaussian_log_prob(u, &mean, &log_std);
-    let mixture = Tensor::cat(&[&log_n_s + (1.0 - eps).ln(), log_n_z + eps.ln()], 1).logsumexp(1, true);
+    let mixture =
+        Tensor::cat(&[&log_n_s + (1.0 - eps).ln(), log_n_z + eps.ln()], 1).logsumexp(1, true);
     log_n_z - mixture
 }
 
@@ -88,7 +97,8 @@ fn policy_gradient_matches_autograd_with_and_without_a_bonus() {
         let mut objective = &s.log_prob * 0.3 - q;
         let x_s = x.shallow_clone(); // pi_s of the same input size here
         if with_bonus {
-            objective = objective - information_reference(&plain, 0.1, &x_s, &s.u, &s.gaussian_log_prob);
+            objective =
+                objective - information_reference(&plain, 0.1, &x_s, &s.u, &s.gaussian_log_prob);
         }
         let reference = objective.mean(Kind::Float);
         let auto = Tensor::run_backward(&[&reference], &[&a.policy.net.params], false, false);

@@ -73,7 +73,13 @@ impl EbeAc {
 ///            p_s = (1-eps) N_s / ((1-eps) N_s + eps N_z), the posterior of "pi_s acted";
 ///   kl:      i = log N_z - log N_s,  di/dlog N_z = 1,  di/du = (u - mu_s) / sigma_s^2.
 /// (The tanh corrections of both densities are the same function of u and cancel.)
-pub fn information(plain: &SacAgent, estimator: MiEstimator, eps: f64, x_s: &Tensor, s: Sampled) -> Bonus {
+pub fn information(
+    plain: &SacAgent,
+    estimator: MiEstimator,
+    eps: f64,
+    x_s: &Tensor,
+    s: Sampled,
+) -> Bonus {
     let (mean, log_std) = plain.gaussian(x_s);
     let rows = s.log_n.len();
     let n = s.u.len() / rows.max(1);
@@ -103,7 +109,8 @@ pub fn information(plain: &SacAgent, estimator: MiEstimator, eps: f64, x_s: &Ten
         b.value.push(value);
         b.d_log_n.push(weight);
         for i in k {
-            b.d_u.push(weight * (s.u[i] - mean[i]) * (-2.0 * log_std[i]).exp());
+            b.d_u
+                .push(weight * (s.u[i] - mean[i]) * (-2.0 * log_std[i]).exp());
         }
     }
     b
@@ -254,10 +261,26 @@ mod tests {
             let x_s = Tensor::from_slice(&random(&mut rng, 512 * 6, 3.0)).view([512, 6]);
             let u = random(&mut rng, 512 * 2, 5.0);
             let log_n = random(&mut rng, 512, 20.0);
-            let i = information(&e.plain, MiEstimator::Mixture, eps, &x_s, Sampled { u: &u, log_n: &log_n });
+            let i = information(
+                &e.plain,
+                MiEstimator::Mixture,
+                eps,
+                &x_s,
+                Sampled {
+                    u: &u,
+                    log_n: &log_n,
+                },
+            );
             let max = i.value.iter().cloned().fold(f32::MIN, f32::max) as f64;
-            assert!(max <= -eps.ln() + 1e-5, "eps {eps}: max i {max} > {}", -eps.ln());
-            assert!(i.d_log_n.iter().all(|&p| (0.0..=1.0).contains(&p)), "a posterior weight");
+            assert!(
+                max <= -eps.ln() + 1e-5,
+                "eps {eps}: max i {max} > {}",
+                -eps.ln()
+            );
+            assert!(
+                i.d_log_n.iter().all(|&p| (0.0..=1.0).contains(&p)),
+                "a posterior weight"
+            );
         }
     }
 
@@ -271,7 +294,9 @@ mod tests {
             let x_s = Tensor::from_slice(&random(&mut rng, 8 * 6, 1.0)).view([8, 6]);
             let u = random(&mut rng, 16, 1.0);
             let log_n = random(&mut rng, 8, 1.0);
-            let at = |u: &[f32], l: &[f32]| information(&e.plain, estimator, 0.1, &x_s, Sampled { u, log_n: l });
+            let at = |u: &[f32], l: &[f32]| {
+                information(&e.plain, estimator, 0.1, &x_s, Sampled { u, log_n: l })
+            };
             let base = at(&u, &log_n);
             let h = 1e-2f32;
             for k in 0..16 {
@@ -279,14 +304,21 @@ mod tests {
                 up[k] += h;
                 dn[k] -= h;
                 let fd = (at(&up, &log_n).value[k / 2] - at(&dn, &log_n).value[k / 2]) / (2.0 * h);
-                assert!((fd - base.d_u[k]).abs() < 2e-3, "{estimator:?} d_u[{k}]: {fd} vs {}", base.d_u[k]);
+                assert!(
+                    (fd - base.d_u[k]).abs() < 2e-3,
+                    "{estimator:?} d_u[{k}]: {fd} vs {}",
+                    base.d_u[k]
+                );
             }
             for r in 0..8 {
                 let (mut up, mut dn) = (log_n.clone(), log_n.clone());
                 up[r] += h;
                 dn[r] -= h;
                 let fd = (at(&u, &up).value[r] - at(&u, &dn).value[r]) / (2.0 * h);
-                assert!((fd - base.d_log_n[r]).abs() < 2e-3, "{estimator:?} d_log_n[{r}]");
+                assert!(
+                    (fd - base.d_log_n[r]).abs() < 2e-3,
+                    "{estimator:?} d_log_n[{r}]"
+                );
             }
         }
     }
