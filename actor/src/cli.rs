@@ -140,7 +140,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             let task = ur3_task(&cfg)?;
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             let mut env = Ur3Env::new(task, cfg.env.clone());
-            let mut obs = env.reset(expert::episode_seed(cfg.run.seed, 0));
+            let mut obs = env.reset(common::seeds::episode_seed(cfg.run.seed, 0, 0));
             let state_png = out.join(format!("{}-state.png", task.name()));
             render::snapshot(env.scene()).save_png(&state_png)?;
             let mut agent = expert::Expert::new(task);

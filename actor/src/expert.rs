@@ -324,7 +324,7 @@ pub fn evaluate(env: &mut dyn crate::env::Env, seed: u64, episodes: u32) -> Expe
     let mut terms = vec![0.0f64; spec.term_names.len()];
     let mut failed_seeds = Vec::new();
     for e in 0..episodes {
-        let episode_seed = episode_seed(seed, e as u64);
+        let episode_seed = common::seeds::episode_seed(seed, 0, e as u64);
         let mut obs = env.reset(episode_seed);
         expert.reset();
         loop {
@@ -364,9 +364,4 @@ pub fn evaluate(env: &mut dyn crate::env::Env, seed: u64, episodes: u32) -> Expe
             .collect(),
         failed_seeds,
     }
-}
-
-/// The reset seed of episode `index` of a run with master seed `seed`.
-pub fn episode_seed(seed: u64, index: u64) -> u64 {
-    common::Rng::derive(seed, index).next_u64()
 }

@@ -263,7 +263,7 @@ fn expert_rate(task: Task) -> (f64, expert::ExpertReport) {
 #[test]
 fn expert_solves_pick_and_lift() {
     let (rate, r) = expert_rate(Task::PickAndLift);
-    // Measured: 49 / 50 with the default config and master seed 1.
+    // Measured: 49 / 50 with the default config and master seed 1 (199 / 200 over 200).
     assert!(rate >= 0.9, "success rate {rate}: {r:?}");
     assert!(r.mean_terms["success"] > 0.0 && r.mean_terms["grasping"] > 0.0);
 }
@@ -271,7 +271,7 @@ fn expert_solves_pick_and_lift() {
 #[test]
 fn expert_solves_pick_and_drag() {
     let (rate, r) = expert_rate(Task::PickAndDrag);
-    // Measured: 50 / 50 with the default config and master seed 1.
+    // Measured: 50 / 50 with the default config and master seed 1 (200 / 200 over 200).
     assert!(rate >= 0.7, "success rate {rate}: {r:?}");
 }
 

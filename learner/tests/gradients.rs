@@ -97,8 +97,7 @@ fn policy_gradient_matches_autograd_with_and_without_a_bonus() {
         let mut objective = &s.log_prob * 0.3 - q;
         let x_s = x.shallow_clone(); // pi_s of the same input size here
         if with_bonus {
-            objective =
-                objective - information_reference(&plain, 0.1, &x_s, &s.u, &s.gaussian_log_prob);
+            objective -= information_reference(&plain, 0.1, &x_s, &s.u, &s.gaussian_log_prob);
         }
         let reference = objective.mean(Kind::Float);
         let auto = Tensor::run_backward(&[&reference], &[&a.policy.net.params], false, false);

@@ -95,12 +95,16 @@ fn td_targets_bootstrap_truncations_not_terminals() {
         action: 2,
         skill: 0,
     };
-    let mut terminal = Transition::default();
-    terminal.reward = 1.0;
-    terminal.terminal = true;
-    let mut truncated = Transition::default();
-    truncated.reward = 1.0;
-    truncated.truncated = true;
+    let terminal = Transition {
+        reward: 1.0,
+        terminal: true,
+        ..Default::default()
+    };
+    let truncated = Transition {
+        reward: 1.0,
+        truncated: true,
+        ..Default::default()
+    };
     let b = Batch::new(&[terminal, truncated], &dims);
     assert_eq!(values(&b.not_done), vec![0.0, 1.0]);
     let a = agent(3);

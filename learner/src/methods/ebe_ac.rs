@@ -324,6 +324,27 @@ mod tests {
     }
 
     #[test]
+    fn the_bonus_moves_pi_z_and_leaves_pi_s() {
+        let mut e = ebe(MiEstimator::Mixture);
+        let mut rng = Rng::new(4);
+        let x_s = Tensor::from_slice(&random(&mut rng, 64 * 6, 1.0)).view([64, 6]);
+        let x_z = Tensor::from_slice(&random(&mut rng, 64 * 9, 1.0)).view([64, 9]);
+        let (pi_s, pi_z) = (
+            e.plain.policy.net.params.copy(),
+            e.heur.policy.net.params.copy(),
+        );
+        let plain = &e.plain;
+        e.heur.update_policy(&x_z, |s| {
+            Some(information(plain, MiEstimator::Mixture, 0.1, &x_s, s))
+        });
+        assert!(
+            e.plain.policy.net.params.equal(&pi_s),
+            "pi_s untouched by pi_z's bonus"
+        );
+        assert!(!e.heur.policy.net.params.equal(&pi_z), "pi_z moved");
+    }
+
+    #[test]
     fn an_update_gives_finite_stats_for_every_ebe_variant() {
         for method in [
             common::config::Method::EbeAc,
