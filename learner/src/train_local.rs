@@ -8,7 +8,7 @@ use crate::batch::{Batch, Dims};
 use crate::checkpoint::{self, Counters};
 use crate::methods::{self, ExportedPolicy, Learner};
 use crate::metrics::{Csv, Means};
-use actor::acting::{run_episode, Agent, PolicyWeights};
+use actor::acting::{run_episode, Agent, EpisodeSummary, PolicyWeights};
 use actor::env;
 use anyhow::Context;
 use common::{seeds, Config, Transition};
@@ -138,115 +138,136 @@ fn fmt(x: f64) -> String {
     format!("{x:.6}")
 }
 
-/// Trains `cfg` in this process, writing metrics and the final checkpoint to `run_dir`.
-pub fn train_local(cfg: &Config, run_dir: &Path) -> anyhow::Result<TrainReport> {
-    tch::set_num_threads(cfg.train.threads as i32);
-    let master = cfg.run.seed;
-    let mut env = env::make(cfg.run.task, &cfg.env);
-    let spec = env.spec().clone();
-    let dims = dims(cfg, &spec);
-    let mut learner = methods::build(cfg, dims, seeds::learner_seed(master));
-    let mut agent = Agent::new(cfg, &spec, seeds::actor_stream(master, 0));
-    agent.set_weights(0, weights(learner.policies()))?;
-    let mut replay = ReplayBuffer::<Transition>::new(cfg.replay.capacity);
-    let mut replay_rng = seeds::replay_stream(master);
+/// The learner side of a run, whatever feeds it: the gradient steps after each episode
+/// end, the metrics, the evaluations and the final checkpoint. `train_local` feeds it from
+/// an in-process env and replay buffer, the distributed learner from the IPC services.
+pub struct Trainer {
+    cfg: Config,
+    run_dir: PathBuf,
+    learner: Box<dyn Learner>,
+    dims: Dims,
+    term_count: usize,
+    counters: Counters,
+    episodes_csv: Csv,
+    updates_csv: Option<Csv>,
+    eval_csv: Csv,
+    means: Means,
+    recent: std::collections::VecDeque<(f64, bool)>,
+    batch: Vec<Transition>,
+    start: Instant,
+    learner_time: f64,
+}
 
-    let terms: Vec<&str> = spec.term_names.to_vec();
-    let mut header = vec!["episode", "env_steps", "return"];
-    header.extend(&terms);
-    header.extend([
-        "success",
-        "failure",
-        "timeout",
-        "length",
-        "heuristic_steps",
-        "epsilon",
-        "weight_version",
-        "learner_steps",
-    ]);
-    let mut episodes_csv = Csv::create(&run_dir.join("episodes.csv"), &header)?;
-    let mut updates_csv: Option<Csv> = None;
-    let mut eval_csv = Csv::create(
-        &run_dir.join("eval.csv"),
-        &[
-            "episode",
-            "env_steps",
+impl Trainer {
+    pub fn new(cfg: &Config, run_dir: &Path) -> anyhow::Result<Self> {
+        tch::set_num_threads(cfg.train.threads as i32);
+        let env = env::make(cfg.run.task, &cfg.env);
+        let spec = env.spec().clone();
+        let dims = dims(cfg, &spec);
+        let learner = methods::build(cfg, dims, seeds::learner_seed(cfg.run.seed));
+        let mut header = vec!["actor", "episode", "env_steps", "return"];
+        header.extend(spec.term_names);
+        header.extend([
+            "success",
+            "failure",
+            "timeout",
+            "length",
+            "heuristic_steps",
+            "epsilon",
+            "weight_version",
             "learner_steps",
-            "success_rate",
-            "mean_return",
-            "mean_length",
-        ],
-    )?;
+        ]);
+        Ok(Self {
+            episodes_csv: Csv::create(&run_dir.join("episodes.csv"), &header)?,
+            eval_csv: Csv::create(
+                &run_dir.join("eval.csv"),
+                &["episode", "env_steps", "learner_steps", "success_rate", "mean_return", "mean_length"],
+            )?,
+            updates_csv: None,
+            cfg: cfg.clone(),
+            run_dir: run_dir.to_path_buf(),
+            learner,
+            dims,
+            term_count: spec.term_names.len(),
+            counters: Counters::default(),
+            means: Means::default(),
+            recent: Default::default(),
+            batch: Vec::with_capacity(cfg.algo.batch_size),
+            start: Instant::now(),
+            learner_time: 0.0,
+        })
+    }
 
-    let mut c = Counters::default();
-    let mut batch = Vec::with_capacity(cfg.algo.batch_size);
-    let mut means = Means::default();
-    let mut recent: std::collections::VecDeque<(f64, bool)> = Default::default();
-    let start = Instant::now();
-    let mut learner_time = 0.0;
-    let total = cfg.train.total_env_steps;
-    while c.env_steps < total {
-        let fraction = c.env_steps as f64 / total as f64;
-        learner.set_progress(fraction);
-        let seed = seeds::episode_seed(master, 0, c.episodes);
-        let ep = run_episode(
-            env.as_mut(),
-            &mut agent,
-            seed,
-            fraction,
-            false,
-            (0, c.episodes as u32),
-            |t| {
-                replay.push(*t);
-            },
-        );
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// Training progress (env steps so far over the total), for the schedules.
+    pub fn fraction(&self) -> f64 {
+        self.counters.env_steps as f64 / self.cfg.train.total_env_steps as f64
+    }
+
+    /// Whether the run has its env steps.
+    pub fn done(&self) -> bool {
+        self.counters.env_steps >= self.cfg.train.total_env_steps
+    }
+
+    /// The current acting policies (weight version `counters().weight_version`).
+    pub fn policies(&self) -> Vec<PolicyWeights> {
+        weights(self.learner.policies())
+    }
+
+    /// Accounts one finished episode of actor `actor`: with `replay_len` transitions in
+    /// replay (at least `min_replay`), the gradient steps on batches that `sample` fills,
+    /// then the new weights; then the metrics. Returns whether the weights changed.
+    pub fn episode_end(
+        &mut self,
+        actor: u32,
+        ep: &EpisodeSummary,
+        replay_len: usize,
+        mut sample: impl FnMut(&mut Vec<Transition>) -> anyhow::Result<()>,
+    ) -> anyhow::Result<bool> {
+        let cfg = &self.cfg;
+        let c = &mut self.counters;
+        self.learner.set_progress(c.env_steps as f64 / cfg.train.total_env_steps as f64);
         c.env_steps += ep.length as u64;
         c.episodes += 1;
-
-        if replay.len() >= cfg.algo.min_replay && cfg.algo.gradient_steps > 0 {
+        let update = replay_len >= cfg.algo.min_replay && cfg.algo.gradient_steps > 0;
+        if update {
             let t0 = Instant::now();
             for _ in 0..cfg.algo.gradient_steps {
-                replay.sample_into(&mut replay_rng, cfg.algo.batch_size, &mut batch);
-                let stats = learner.update(&Batch::new(&batch, &dims));
+                sample(&mut self.batch)?;
+                let stats = self.learner.update(&Batch::new(&self.batch, &self.dims));
                 if let Some((name, v)) = stats.iter().find(|(_, v)| !v.is_finite()) {
-                    anyhow::bail!("non-finite {name} = {v} at learner step {}: stopping, nothing is broadcast", c.learner_steps);
+                    anyhow::bail!(
+                        "non-finite {name} = {v} at learner step {}: stopping, nothing is broadcast",
+                        c.learner_steps
+                    );
                 }
-                means.add(&stats);
+                self.means.add(&stats);
                 c.learner_steps += 1;
             }
-            c.weight_version += 1;
-            let policies = learner.policies();
             anyhow::ensure!(
-                policies
-                    .iter()
-                    .all(|p| p.weights.iter().all(|w| w.is_finite())),
+                self.learner.policies().iter().all(|p| p.weights.iter().all(|w| w.is_finite())),
                 "non-finite policy weights after learner step {}: nothing is broadcast",
                 c.learner_steps
             );
-            agent.set_weights(c.weight_version, weights(policies))?;
-            learner_time += t0.elapsed().as_secs_f64();
-            if updates_csv.is_none() {
+            c.weight_version += 1;
+            self.learner_time += t0.elapsed().as_secs_f64();
+            if self.updates_csv.is_none() {
                 let mut h = vec!["episode", "learner_steps", "weight_version"];
-                h.extend(means.names());
-                updates_csv = Some(Csv::create(&run_dir.join("updates.csv"), &h)?);
+                h.extend(self.means.names());
+                self.updates_csv = Some(Csv::create(&self.run_dir.join("updates.csv"), &h)?);
             }
-            let mut row = vec![
-                c.episodes.to_string(),
-                c.learner_steps.to_string(),
-                c.weight_version.to_string(),
-            ];
-            row.extend(means.take().into_iter().map(fmt));
-            if let Some(u) = updates_csv.as_mut() {
+            let mut row = vec![c.episodes.to_string(), c.learner_steps.to_string(), c.weight_version.to_string()];
+            row.extend(self.means.take().into_iter().map(fmt));
+            if let Some(u) = self.updates_csv.as_mut() {
                 u.row(&row)?;
             }
         }
 
-        let mut row = vec![
-            c.episodes.to_string(),
-            c.env_steps.to_string(),
-            fmt(ep.reward),
-        ];
-        row.extend(ep.terms[..terms.len()].iter().map(|&t| fmt(t)));
+        let mut row = vec![actor.to_string(), c.episodes.to_string(), c.env_steps.to_string(), fmt(ep.reward)];
+        row.extend(ep.terms[..self.term_count].iter().map(|&t| fmt(t)));
         row.extend([
             (ep.success as u8).to_string(),
             (ep.failure as u8).to_string(),
@@ -257,22 +278,14 @@ pub fn train_local(cfg: &Config, run_dir: &Path) -> anyhow::Result<TrainReport> 
             ep.weight_version.to_string(),
             c.learner_steps.to_string(),
         ]);
-        episodes_csv.row(&row)?;
-        recent.push_back((ep.reward, ep.success));
-        if recent.len() > 20 {
-            recent.pop_front();
+        self.episodes_csv.row(&row)?;
+        self.recent.push_back((ep.reward, ep.success));
+        if self.recent.len() > 20 {
+            self.recent.pop_front();
         }
-
-        if cfg.train.eval_every > 0 && c.episodes % cfg.train.eval_every as u64 == 0 {
-            let e = evaluate(cfg, weights(learner.policies()), cfg.train.eval_episodes)?;
-            eval_csv.row(&[
-                c.episodes.to_string(),
-                c.env_steps.to_string(),
-                c.learner_steps.to_string(),
-                fmt(e.success_rate),
-                fmt(e.mean_return),
-                fmt(e.mean_length),
-            ])?;
+        let c = self.counters;
+        if self.cfg.train.eval_every > 0 && c.episodes % self.cfg.train.eval_every as u64 == 0 {
+            let e = self.evaluate()?;
             tracing::info!(
                 episode = c.episodes,
                 env_steps = c.env_steps,
@@ -282,25 +295,33 @@ pub fn train_local(cfg: &Config, run_dir: &Path) -> anyhow::Result<TrainReport> 
             );
         }
         if c.episodes % 50 == 0 {
-            episodes_csv.flush()?;
-            let n = recent.len() as f64;
+            self.episodes_csv.flush()?;
+            let (ret, success) = self.recent_means();
             tracing::info!(
                 episode = c.episodes,
                 env_steps = c.env_steps,
                 learner_steps = c.learner_steps,
-                recent_return = format!("{:.1}", recent.iter().map(|r| r.0).sum::<f64>() / n),
-                recent_success = format!("{:.2}", recent.iter().filter(|r| r.1).count() as f64 / n),
+                recent_return = format!("{ret:.1}"),
+                recent_success = format!("{success:.2}"),
                 "training"
             );
         }
+        Ok(update)
     }
-    episodes_csv.flush()?;
-    if let Some(u) = updates_csv.as_mut() {
-        u.flush()?;
+
+    fn recent_means(&self) -> (f64, f64) {
+        let n = self.recent.len().max(1) as f64;
+        (
+            self.recent.iter().map(|r| r.0).sum::<f64>() / n,
+            self.recent.iter().filter(|r| r.1).count() as f64 / n,
+        )
     }
-    let final_eval = if cfg.train.eval_episodes > 0 {
-        let e = evaluate(cfg, weights(learner.policies()), cfg.train.eval_episodes)?;
-        eval_csv.row(&[
+
+    /// Evaluates the deployed policy and logs it to eval.csv.
+    fn evaluate(&mut self) -> anyhow::Result<EvalReport> {
+        let e = evaluate(&self.cfg, self.policies(), self.cfg.train.eval_episodes)?;
+        let c = self.counters;
+        self.eval_csv.row(&[
             c.episodes.to_string(),
             c.env_steps.to_string(),
             c.learner_steps.to_string(),
@@ -308,31 +329,68 @@ pub fn train_local(cfg: &Config, run_dir: &Path) -> anyhow::Result<TrainReport> 
             fmt(e.mean_return),
             fmt(e.mean_length),
         ])?;
-        e
-    } else {
-        EvalReport::default()
-    };
-    eval_csv.flush()?;
-    checkpoint::save(&run_dir.join("checkpoint.safetensors"), learner.as_ref(), c)?;
-    let n = recent.len().max(1) as f64;
-    let report = TrainReport {
-        run_dir: run_dir.to_path_buf(),
-        method: cfg.algo.method.name(),
-        task: cfg.run.task.name(),
-        episodes: c.episodes,
-        env_steps: c.env_steps,
-        learner_steps: c.learner_steps,
-        wall_seconds: start.elapsed().as_secs_f64(),
-        learner_seconds: learner_time,
-        recent_return: recent.iter().map(|r| r.0).sum::<f64>() / n,
-        recent_success: recent.iter().filter(|r| r.1).count() as f64 / n,
-        final_eval,
-    };
-    std::fs::write(
-        run_dir.join("report.json"),
-        serde_json::to_string_pretty(&report)?,
-    )?;
-    Ok(report)
+        Ok(e)
+    }
+
+    /// The final evaluation, checkpoint and report.
+    pub fn finish(mut self) -> anyhow::Result<TrainReport> {
+        self.episodes_csv.flush()?;
+        if let Some(u) = self.updates_csv.as_mut() {
+            u.flush()?;
+        }
+        let final_eval = if self.cfg.train.eval_episodes > 0 {
+            self.evaluate()?
+        } else {
+            EvalReport::default()
+        };
+        self.eval_csv.flush()?;
+        let c = self.counters;
+        checkpoint::save(&self.run_dir.join("checkpoint.safetensors"), self.learner.as_ref(), c)?;
+        let (recent_return, recent_success) = self.recent_means();
+        let report = TrainReport {
+            run_dir: self.run_dir.clone(),
+            method: self.cfg.algo.method.name(),
+            task: self.cfg.run.task.name(),
+            episodes: c.episodes,
+            env_steps: c.env_steps,
+            learner_steps: c.learner_steps,
+            wall_seconds: self.start.elapsed().as_secs_f64(),
+            learner_seconds: self.learner_time,
+            recent_return,
+            recent_success,
+            final_eval,
+        };
+        std::fs::write(self.run_dir.join("report.json"), serde_json::to_string_pretty(&report)?)?;
+        Ok(report)
+    }
+}
+
+/// Trains `cfg` in this process, writing metrics and the final checkpoint to `run_dir`.
+pub fn train_local(cfg: &Config, run_dir: &Path) -> anyhow::Result<TrainReport> {
+    let master = cfg.run.seed;
+    let mut trainer = Trainer::new(cfg, run_dir)?;
+    let mut env = env::make(cfg.run.task, &cfg.env);
+    let spec = env.spec().clone();
+    let mut agent = Agent::new(cfg, &spec, seeds::actor_stream(master, 0));
+    agent.set_weights(0, trainer.policies())?;
+    let mut replay = ReplayBuffer::<Transition>::new(cfg.replay.capacity);
+    let mut replay_rng = seeds::replay_stream(master);
+    while !trainer.done() {
+        let episode = trainer.counters().episodes;
+        let seed = seeds::episode_seed(master, 0, episode);
+        let ep = run_episode(env.as_mut(), &mut agent, seed, trainer.fraction(), false, (0, episode as u32), |t| {
+            replay.push(*t);
+        });
+        let batch_size = cfg.algo.batch_size;
+        let updated = trainer.episode_end(0, &ep, replay.len(), |batch| {
+            replay.sample_into(&mut replay_rng, batch_size, batch);
+            Ok(())
+        })?;
+        if updated {
+            agent.set_weights(trainer.counters().weight_version, trainer.policies())?;
+        }
+    }
+    trainer.finish()
 }
 
 /// Loads the run of `checkpoint` (its sibling config.toml) and evaluates its deployed
