@@ -168,9 +168,9 @@ impl Agent {
         );
         self.policies[i].act(&self.buf, Some(&mut self.rng), out);
         if i == 0 {
-            Acting::Plain
+            Acting::PLAIN
         } else {
-            Acting::Heuristic
+            Acting::HEURISTIC
         }
     }
 
@@ -224,7 +224,7 @@ pub fn run_episode(
     for step in 0.. {
         let acting = if deterministic {
             agent.act_deterministic(&obs, &mut action);
-            Acting::Plain
+            Acting::PLAIN
         } else {
             agent.act(&obs, fraction, &mut action)
         };
@@ -252,7 +252,7 @@ pub fn run_episode(
         for (acc, v) in summary.terms.iter_mut().zip(s.terms) {
             *acc += v as f64;
         }
-        if acting == Acting::Heuristic {
+        if acting == Acting::HEURISTIC {
             summary.heuristic_steps += 1;
         }
         obs = s.obs;

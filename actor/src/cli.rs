@@ -46,6 +46,14 @@ impl Common {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Run one actor process of a distributed run (until the learner's shutdown).
+    Run {
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// This actor's index (0-based; its seeds derive from it).
+        #[arg(long, default_value_t = 0)]
+        actor: u32,
+    },
     /// Run the scripted expert and report its success rate and returns.
     Expert {
         #[command(flatten)]
@@ -91,6 +99,26 @@ fn ur3_task(cfg: &Config) -> anyhow::Result<Task> {
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Run { config, actor } => {
+            let cfg = config.load()?;
+            if actor >= cfg.runtime.actors {
+                return Err(BadInput(format!(
+                    "--actor {actor}: expected an index below runtime.actors = {}",
+                    cfg.runtime.actors
+                ))
+                .into());
+            }
+            let c = crate::process::run(&cfg, actor)?;
+            let json = serde_json::to_string(&c)?;
+            cfg.write_counters(&format!("actor-{actor}"), &json)?;
+            tracing::info!(
+                actor,
+                episodes = c.episodes,
+                published = c.published,
+                "actor done"
+            );
+            println!("{json}");
+        }
         Command::Expert {
             common,
             episodes,

@@ -42,6 +42,7 @@ pub struct Config {
     pub ebe: EbeConfig,
     pub diayn: DiaynConfig,
     pub train: TrainConfig,
+    pub runtime: RuntimeConfig,
 }
 
 /// What to run and with which master seed.
@@ -364,6 +365,49 @@ impl Default for TrainConfig {
     }
 }
 
+/// How the distributed learner keeps pace with the actors.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// Every episode end gets its gradient steps; actors wait when their backlog of
+    /// episodes not yet trained on exceeds `max_backlog`.
+    Sync,
+    /// Actors never wait; the learner trains once per batch of pending episode ends.
+    Async,
+}
+
+/// The distributed runtime (actors, replay and learner as processes over iceoryx2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RuntimeConfig {
+    pub mode: Mode,
+    /// Sync mode: episodes an actor may finish beyond those the learner has trained on
+    /// before it waits (0: strict lockstep, the next episode acts with the weights its
+    /// last episode produced).
+    pub max_backlog: u32,
+    /// Number of actor processes.
+    pub actors: u32,
+    /// Names the run's services and its directory; set by the launcher.
+    pub run_id: String,
+    /// The iceoryx2 config file every process loads.
+    pub iceoryx2_config: String,
+    /// Seconds a process waits for a silent peer before it stops with an error.
+    pub peer_timeout: f64,
+}
+
+impl Default for RuntimeConfig {
+    fn default() -> Self {
+        Self {
+            mode: Mode::Sync,
+            max_backlog: 1,
+            actors: 1,
+            run_id: "default".to_string(),
+            iceoryx2_config: "configs/iceoryx2.toml".to_string(),
+            peer_timeout: 60.0,
+        }
+    }
+}
+
 /// A configuration that cannot be used; every variant names where the problem is.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -558,6 +602,20 @@ impl Config {
             "train.eval_episodes",
             "an integer >= 1 when train.eval_every > 0",
         )
+    }
+
+    /// The directory of the run `runtime.run_id` under `train.runs_dir`.
+    pub fn run_dir(&self) -> PathBuf {
+        Path::new(&self.train.runs_dir).join(&self.runtime.run_id)
+    }
+
+    /// Writes a process's final counters as JSON to `<run dir>/counters/<process>.json`.
+    pub fn write_counters(&self, process: &str, json: &str) -> std::io::Result<PathBuf> {
+        let dir = self.run_dir().join("counters");
+        std::fs::create_dir_all(&dir)?;
+        let path = dir.join(format!("{process}.json"));
+        std::fs::write(&path, json)?;
+        Ok(path)
     }
 
     /// The resolved configuration as TOML, e.g. to store it with a run.

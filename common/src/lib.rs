@@ -6,6 +6,7 @@
 
 pub mod cli;
 pub mod config;
+pub mod ipc;
 pub mod policy;
 pub mod rng;
 pub mod seeds;

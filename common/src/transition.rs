@@ -2,6 +2,8 @@
 //! stores it. Fixed-size and `#[repr(C)]`, so that it can later travel through shared
 //! memory unchanged; sized for the largest task (Pick-and-Drag).
 
+use iceoryx2::prelude::ZeroCopySend;
+
 /// Largest state, heuristic and action sizes over the tasks (Pick-and-Drag: 68, 7, 7).
 pub const MAX_STATE: usize = 68;
 pub const MAX_Z: usize = 7;
@@ -12,22 +14,21 @@ pub const SKILL_DIM: usize = 5;
 pub const MAX_TERMS: usize = 6;
 
 /// Which policy produced the action (EBE-AC acts with pi_s or pi_z).
-#[repr(u8)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum Acting {
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
+pub struct Acting(pub u8);
+
+impl Acting {
     /// The policy without heuristic information (SAC, DIAYN, EBE-AC's pi_s).
-    #[default]
-    Plain = 0,
+    pub const PLAIN: Acting = Acting(0);
     /// EBE-AC's pi_z, which sees the heuristic z.
-    Heuristic = 1,
-    /// A scripted or random policy (warm-up, the expert).
-    Scripted = 2,
+    pub const HEURISTIC: Acting = Acting(1);
 }
 
 /// One env step: s, a, r (and each reward term), s', the end flags, z and z', the DIAYN
 /// skill, and who acted. Unused tail entries of the arrays are zero.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 pub struct Transition {
     pub state: [f32; MAX_STATE],
     pub next_state: [f32; MAX_STATE],
@@ -62,7 +63,7 @@ impl Default for Transition {
             reward: 0.0,
             terminal: false,
             truncated: false,
-            acting: Acting::Plain,
+            acting: Acting::PLAIN,
             _pad: 0,
             actor: 0,
             episode: 0,

@@ -24,6 +24,13 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run the learner process of a distributed run (writes runs/<runtime.run_id>/).
+    Run {
+        #[command(flatten)]
+        config: ConfigArgs,
+        #[arg(long)]
+        json: bool,
+    },
     /// Evaluate a checkpoint's deployed policy deterministically (mean action).
     Eval {
         /// runs/<run-id>/checkpoint.safetensors (its config.toml is read beside it).
@@ -77,6 +84,20 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             let dir = train_local::create_run_dir(&cfg, run_id.as_deref())?;
             tracing::info!(run_dir = %dir.display(), method = cfg.algo.method.name(), task = cfg.run.task.name(), "training");
             let report = train_local::train_local(&cfg, &dir)?;
+            print(&report, json)?;
+        }
+        Command::Run { config, json } => {
+            let cfg = config.load()?;
+            let (report, counters) = crate::runtime::run(&cfg)?;
+            let counters_json = serde_json::to_string(&counters)?;
+            cfg.write_counters("learner", &counters_json)?;
+            tracing::info!(
+                episodes = counters.episodes,
+                learner_steps = counters.learner_steps,
+                steps_per_episode = counters.gradient_steps_per_episode,
+                mean_policy_lag = counters.mean_policy_lag,
+                "learner done"
+            );
             print(&report, json)?;
         }
         Command::Eval {

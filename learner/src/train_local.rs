@@ -122,9 +122,11 @@ pub fn create_run_dir(cfg: &Config, run_id: Option<&str>) -> anyhow::Result<Path
         }
     };
     let dir = Path::new(&cfg.train.runs_dir).join(id);
-    if dir.exists() && std::fs::read_dir(&dir)?.next().is_some() {
+    // A launcher may have made the directory for the processes' logs; a run is there once
+    // it has a config.
+    if dir.join("config.toml").exists() {
         return Err(common::cli::BadInput(format!(
-            "run directory {} exists and is not empty: nothing is overwritten (choose another --run-id)",
+            "run directory {} exists and is not empty: nothing is overwritten (choose another run id)",
             dir.display()
         ))
         .into());
@@ -181,7 +183,14 @@ impl Trainer {
             episodes_csv: Csv::create(&run_dir.join("episodes.csv"), &header)?,
             eval_csv: Csv::create(
                 &run_dir.join("eval.csv"),
-                &["episode", "env_steps", "learner_steps", "success_rate", "mean_return", "mean_length"],
+                &[
+                    "episode",
+                    "env_steps",
+                    "learner_steps",
+                    "success_rate",
+                    "mean_return",
+                    "mean_length",
+                ],
             )?,
             updates_csv: None,
             cfg: cfg.clone(),
@@ -217,22 +226,24 @@ impl Trainer {
         weights(self.learner.policies())
     }
 
-    /// Accounts one finished episode of actor `actor`: with `replay_len` transitions in
-    /// replay (at least `min_replay`), the gradient steps on batches that `sample` fills,
-    /// then the new weights; then the metrics. Returns whether the weights changed.
+    /// Accounts one finished episode of actor `actor`: if `train` and replay holds
+    /// `replay_len` >= `min_replay` transitions, the gradient steps on batches that `sample`
+    /// fills, then the new weights; then the metrics. Returns whether the weights changed.
     pub fn episode_end(
         &mut self,
         actor: u32,
         ep: &EpisodeSummary,
         replay_len: usize,
+        train: bool,
         mut sample: impl FnMut(&mut Vec<Transition>) -> anyhow::Result<()>,
     ) -> anyhow::Result<bool> {
         let cfg = &self.cfg;
         let c = &mut self.counters;
-        self.learner.set_progress(c.env_steps as f64 / cfg.train.total_env_steps as f64);
+        self.learner
+            .set_progress(c.env_steps as f64 / cfg.train.total_env_steps as f64);
         c.env_steps += ep.length as u64;
         c.episodes += 1;
-        let update = replay_len >= cfg.algo.min_replay && cfg.algo.gradient_steps > 0;
+        let update = train && replay_len >= cfg.algo.min_replay && cfg.algo.gradient_steps > 0;
         if update {
             let t0 = Instant::now();
             for _ in 0..cfg.algo.gradient_steps {
@@ -248,7 +259,10 @@ impl Trainer {
                 c.learner_steps += 1;
             }
             anyhow::ensure!(
-                self.learner.policies().iter().all(|p| p.weights.iter().all(|w| w.is_finite())),
+                self.learner
+                    .policies()
+                    .iter()
+                    .all(|p| p.weights.iter().all(|w| w.is_finite())),
                 "non-finite policy weights after learner step {}: nothing is broadcast",
                 c.learner_steps
             );
@@ -259,14 +273,23 @@ impl Trainer {
                 h.extend(self.means.names());
                 self.updates_csv = Some(Csv::create(&self.run_dir.join("updates.csv"), &h)?);
             }
-            let mut row = vec![c.episodes.to_string(), c.learner_steps.to_string(), c.weight_version.to_string()];
+            let mut row = vec![
+                c.episodes.to_string(),
+                c.learner_steps.to_string(),
+                c.weight_version.to_string(),
+            ];
             row.extend(self.means.take().into_iter().map(fmt));
             if let Some(u) = self.updates_csv.as_mut() {
                 u.row(&row)?;
             }
         }
 
-        let mut row = vec![actor.to_string(), c.episodes.to_string(), c.env_steps.to_string(), fmt(ep.reward)];
+        let mut row = vec![
+            actor.to_string(),
+            c.episodes.to_string(),
+            c.env_steps.to_string(),
+            fmt(ep.reward),
+        ];
         row.extend(ep.terms[..self.term_count].iter().map(|&t| fmt(t)));
         row.extend([
             (ep.success as u8).to_string(),
@@ -345,7 +368,11 @@ impl Trainer {
         };
         self.eval_csv.flush()?;
         let c = self.counters;
-        checkpoint::save(&self.run_dir.join("checkpoint.safetensors"), self.learner.as_ref(), c)?;
+        checkpoint::save(
+            &self.run_dir.join("checkpoint.safetensors"),
+            self.learner.as_ref(),
+            c,
+        )?;
         let (recent_return, recent_success) = self.recent_means();
         let report = TrainReport {
             run_dir: self.run_dir.clone(),
@@ -360,7 +387,10 @@ impl Trainer {
             recent_success,
             final_eval,
         };
-        std::fs::write(self.run_dir.join("report.json"), serde_json::to_string_pretty(&report)?)?;
+        std::fs::write(
+            self.run_dir.join("report.json"),
+            serde_json::to_string_pretty(&report)?,
+        )?;
         Ok(report)
     }
 }
@@ -378,11 +408,19 @@ pub fn train_local(cfg: &Config, run_dir: &Path) -> anyhow::Result<TrainReport> 
     while !trainer.done() {
         let episode = trainer.counters().episodes;
         let seed = seeds::episode_seed(master, 0, episode);
-        let ep = run_episode(env.as_mut(), &mut agent, seed, trainer.fraction(), false, (0, episode as u32), |t| {
-            replay.push(*t);
-        });
+        let ep = run_episode(
+            env.as_mut(),
+            &mut agent,
+            seed,
+            trainer.fraction(),
+            false,
+            (0, episode as u32),
+            |t| {
+                replay.push(*t);
+            },
+        );
         let batch_size = cfg.algo.batch_size;
-        let updated = trainer.episode_end(0, &ep, replay.len(), |batch| {
+        let updated = trainer.episode_end(0, &ep, replay.len(), true, |batch| {
             replay.sample_into(&mut replay_rng, batch_size, batch);
             Ok(())
         })?;

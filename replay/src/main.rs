@@ -1,9 +1,10 @@
 use clap::{Parser, Subcommand};
+use common::cli::ConfigArgs;
 
 #[derive(Debug, Parser)]
 #[command(
     name = "replay",
-    about = "The replay buffer (and, from Step 3, the replay service)"
+    about = "The replay buffer and the replay service process"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -12,6 +13,14 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the replay process of a distributed run (until the learner's shutdown).
+    Run {
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// Sleep this many microseconds per received slice (tests a slow consumer).
+        #[arg(long, default_value_t = 0)]
+        slow_us: u64,
+    },
     /// Time in-process inserts and 256-batch samples of the FIFO buffer.
     BenchBuffer {
         #[arg(long, default_value_t = 1000)]
@@ -25,6 +34,19 @@ enum Command {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Run { config, slow_us } => {
+            let cfg = config.load()?;
+            let c = replay::service::run(&cfg, std::time::Duration::from_micros(slow_us))?;
+            let json = serde_json::to_string(&c)?;
+            cfg.write_counters("replay", &json)?;
+            tracing::info!(
+                received = c.received,
+                inserted = c.inserted,
+                sampled = c.sampled,
+                "replay done"
+            );
+            println!("{json}");
+        }
         Command::BenchBuffer {
             capacity,
             batch,

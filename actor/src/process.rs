@@ -1,0 +1,213 @@
+//! `actor run`: one actor process. Steps its env with the pure-Rust policy on the newest
+//! weights (picked up at episode start), publishes every transition to replay in slices
+//! and an episode summary to the learner, and in sync mode waits while its backlog of
+//! episodes the learner has not yet trained on exceeds `runtime.max_backlog`.
+
+use crate::acting::{run_episode, Agent, EpisodeSummary, PolicyWeights};
+use crate::env;
+use common::config::Mode;
+use common::ipc::{self, Bus, ControlMsg, EpisodeMsg, Role, WeightsHeader, SLICE};
+use common::policy::{Inputs, PolicyLayout};
+use common::{seeds, Config, Transition};
+use std::time::{Duration, Instant};
+
+/// What one actor counted.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct ActorCounters {
+    pub actor: u32,
+    pub episodes: u64,
+    pub env_steps: u64,
+    pub published: u64,
+    /// Weight versions installed, and the newest acted with.
+    pub weight_updates: u64,
+    pub last_version: u64,
+    /// Seconds spent waiting for the learner (sync mode's backpressure).
+    pub waited_s: f64,
+}
+
+impl From<&EpisodeMsg> for EpisodeSummary {
+    fn from(m: &EpisodeMsg) -> Self {
+        EpisodeSummary {
+            length: m.length,
+            reward: m.reward,
+            terms: m.terms,
+            success: m.success,
+            failure: m.failure,
+            timeout: m.timeout,
+            heuristic_steps: m.heuristic_steps,
+            weight_version: m.weight_version,
+            epsilon: m.epsilon,
+        }
+    }
+}
+
+/// The layouts of the policies `cfg`'s method acts with on `spec`.
+pub fn layouts(cfg: &Config, spec: &env::EnvSpec) -> Vec<PolicyLayout> {
+    let skill = if cfg.algo.method.uses_skills() {
+        cfg.diayn.skill_dim
+    } else {
+        0
+    };
+    Inputs::of(cfg.algo.method)
+        .into_iter()
+        .map(|i| PolicyLayout {
+            input: i.size(spec.state_dim, spec.z_dim, skill),
+            hidden: cfg.network.actor_hidden.clone(),
+            action: spec.action_dim,
+        })
+        .collect()
+}
+
+/// Splits a weights message into the policies of `layouts`, checking the layout hashes.
+pub fn decode_weights(
+    header: &WeightsHeader,
+    payload: &[f32],
+    layouts: &[PolicyLayout],
+) -> anyhow::Result<Vec<PolicyWeights>> {
+    anyhow::ensure!(
+        header.policies as usize == layouts.len(),
+        "weights carry {} policies, this actor runs {}",
+        header.policies,
+        layouts.len()
+    );
+    let mut off = 0;
+    let mut out = Vec::with_capacity(layouts.len());
+    for (i, layout) in layouts.iter().enumerate() {
+        anyhow::ensure!(
+            header.layout_hashes[i] == layout.hash(),
+            "weights of policy {i} have layout hash {:#x}, this actor runs {layout:?} ({:#x})",
+            header.layout_hashes[i],
+            layout.hash()
+        );
+        let n = header.lengths[i] as usize;
+        anyhow::ensure!(off + n <= payload.len(), "weights message too short");
+        out.push(PolicyWeights {
+            layout: layout.clone(),
+            weights: payload[off..off + n].to_vec(),
+        });
+        off += n;
+    }
+    Ok(out)
+}
+
+/// Runs actor `actor` of the run of `cfg` until the learner's shutdown.
+pub fn run(cfg: &Config, actor: u32) -> anyhow::Result<ActorCounters> {
+    ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
+    let bus = Bus::open(&cfg.runtime.run_id, &format!("actor-{actor}"))?;
+    let transitions = bus.transitions_publisher()?;
+    let episodes = bus.episodes_publisher()?;
+    let weights = bus.weights_subscriber()?;
+    let control = bus.control_subscriber()?;
+    let listener = bus.listener(Role::Actors)?;
+    let wake_replay = bus.notifier(Role::Replay)?;
+    let wake_learner = bus.notifier(Role::Learner)?;
+
+    let master = cfg.run.seed;
+    let mut env = env::make(cfg.run.task, &cfg.env);
+    let spec = env.spec().clone();
+    let layouts = layouts(cfg, &spec);
+    let mut agent = Agent::new(cfg, &spec, seeds::actor_stream(master, actor));
+    let mut header: Option<WeightsHeader> = None;
+    let mut c = ActorCounters {
+        actor,
+        ..Default::default()
+    };
+    let timeout = Duration::from_secs_f64(cfg.runtime.peer_timeout);
+    let deadline = timeout;
+    let mut slice: Vec<Transition> = Vec::with_capacity(SLICE);
+
+    for episode in 0u64.. {
+        // The newest weights; in sync mode, wait until the learner has caught up.
+        let since = Instant::now();
+        loop {
+            while let Some(sample) = weights
+                .receive()
+                .map_err(|e| anyhow::anyhow!("receive weights: {e:?}"))?
+            {
+                let h = *sample.user_header();
+                if header.is_none_or(|old| old.version != h.version) {
+                    agent
+                        .set_weights(h.version, decode_weights(&h, sample.payload(), &layouts)?)?;
+                    c.weight_updates += 1;
+                }
+                header = Some(h);
+            }
+            while let Some(m) = control
+                .receive()
+                .map_err(|e| anyhow::anyhow!("receive control: {e:?}"))?
+            {
+                if m.command == ControlMsg::SHUTDOWN {
+                    return Ok(c);
+                }
+            }
+            if bus.terminated() {
+                return Ok(c);
+            }
+            if let Some(h) = header {
+                let trained = h.trained[actor as usize] as u64;
+                if cfg.runtime.mode == Mode::Async
+                    || episode <= trained + cfg.runtime.max_backlog as u64
+                {
+                    break;
+                }
+            }
+            anyhow::ensure!(
+                since.elapsed() < timeout,
+                "actor {actor}: no weights from the learner for {timeout:?}"
+            );
+            ipc::wait(&listener, Duration::from_millis(50));
+        }
+        c.waited_s += since.elapsed().as_secs_f64();
+        let h = header.expect("weights received");
+        let fraction = h.env_steps as f64 / cfg.train.total_env_steps as f64;
+
+        let seed = seeds::episode_seed(master, actor, episode);
+        let mut failed = None;
+        let summary = run_episode(
+            env.as_mut(),
+            &mut agent,
+            seed,
+            fraction,
+            false,
+            (actor, episode as u32),
+            |t| {
+                slice.push(*t);
+                if slice.len() == SLICE && failed.is_none() {
+                    failed = ipc::publish_slice(&transitions, &slice, 1, deadline).err();
+                    slice.clear();
+                    let _ = wake_replay.notify();
+                }
+            },
+        );
+        if let Some(e) = failed {
+            return Err(e.into());
+        }
+        if !slice.is_empty() {
+            ipc::publish_slice(&transitions, &slice, 1, deadline)?;
+            slice.clear();
+        }
+        let _ = wake_replay.notify();
+        c.published += summary.length as u64;
+        c.env_steps += summary.length as u64;
+        c.episodes += 1;
+        c.last_version = summary.weight_version;
+        let msg = EpisodeMsg {
+            actor,
+            episode: episode as u32,
+            length: summary.length,
+            heuristic_steps: summary.heuristic_steps,
+            success: summary.success,
+            failure: summary.failure,
+            timeout: summary.timeout,
+            _pad: [0; 5],
+            weight_version: summary.weight_version,
+            published_total: c.published,
+            reward: summary.reward,
+            terms: summary.terms,
+            epsilon: summary.epsilon,
+        };
+        ipc::publish_copy(&episodes, msg, 1, deadline)?;
+        let _ = wake_learner.notify();
+    }
+    Ok(c)
+}

@@ -1,0 +1,530 @@
+//! The iceoryx2 services of a run and their message types. Every process opens every
+//! service through [`Bus`], so all of them use the same builder values (iceoryx2 requires
+//! it), and every service name starts with `ebe/<run id>/`, so two runs never meet.
+//!
+//! | service | pattern | payload | who |
+//! |---|---|---|---|
+//! | `transitions` | publish-subscribe, no loss | `[Transition]` slices | actors -> replay |
+//! | `sample` | request-response | [`SampleRequest`] -> `[Transition]` batch | learner <-> replay |
+//! | `episodes` | publish-subscribe, no loss | [`EpisodeMsg`] | actors -> learner |
+//! | `weights` | publish-subscribe, history 1 | [`WeightsHeader`] + `[f32]` | learner -> actors |
+//! | `control` | publish-subscribe, history 1 | [`ControlMsg`] | learner -> all |
+//! | `wake/<role>` | event | - | anyone -> the process of that role |
+//!
+//! No loss (`iceoryx2-notes.md`): safe overflow off, `RetryUntilDelivered`, and a send that
+//! reached fewer subscribers than expected (the start-up race) is repeated. Waiting is on
+//! the `wake/<role>` events with a timeout, never a busy loop.
+
+use crate::transition::{Transition, MAX_TERMS};
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use std::time::{Duration, Instant};
+
+/// Most actors a run may have (sizes the services and [`WeightsHeader::trained`]).
+pub const MAX_ACTORS: usize = 32;
+/// Transitions per published slice.
+pub const SLICE: usize = 64;
+/// Most policy weights (f32) a weights message carries (all policies of a method).
+pub const MAX_WEIGHTS: usize = 1 << 20;
+/// Most transitions one sample response carries.
+pub const MAX_BATCH: usize = 4096;
+
+pub type Service = ipc::Service;
+pub type Publisher<P, H = ()> = iceoryx2::port::publisher::Publisher<Service, P, H>;
+pub type Subscriber<P, H = ()> = iceoryx2::port::subscriber::Subscriber<Service, P, H>;
+pub type Listener = iceoryx2::port::listener::Listener<Service>;
+pub type Notifier = iceoryx2::port::notifier::Notifier<Service>;
+pub type SampleClient =
+    iceoryx2::port::client::Client<Service, SampleRequest, (), [Transition], ()>;
+pub type SampleServer =
+    iceoryx2::port::server::Server<Service, SampleRequest, (), [Transition], ()>;
+
+/// One finished episode, as an actor reports it (the learner's episode-end trigger).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+pub struct EpisodeMsg {
+    pub actor: u32,
+    pub episode: u32,
+    pub length: u32,
+    pub heuristic_steps: u32,
+    pub success: bool,
+    pub failure: bool,
+    pub timeout: bool,
+    pub _pad: [u8; 5],
+    /// The weight version the episode was acted with.
+    pub weight_version: u64,
+    /// Transitions this actor has published so far, this episode included.
+    pub published_total: u64,
+    pub reward: f64,
+    pub terms: [f64; MAX_TERMS],
+    pub epsilon: f64,
+}
+
+/// What comes with the weights: their version, the layout, and the learner's progress.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+pub struct WeightsHeader {
+    pub version: u64,
+    pub learner_steps: u64,
+    /// Env steps of all episodes the learner has accounted.
+    pub env_steps: u64,
+    pub episodes: u64,
+    /// Per policy (EBE-AC: pi_s, pi_z): layout hash and number of f32 in the payload.
+    pub layout_hashes: [u64; 2],
+    pub lengths: [u64; 2],
+    pub policies: u32,
+    pub _pad: u32,
+    /// Episodes of each actor the learner has accounted (sync mode waits on it).
+    pub trained: [u32; MAX_ACTORS],
+}
+
+impl Default for WeightsHeader {
+    fn default() -> Self {
+        Self {
+            version: 0,
+            learner_steps: 0,
+            env_steps: 0,
+            episodes: 0,
+            layout_hashes: [0; 2],
+            lengths: [0; 2],
+            policies: 0,
+            _pad: 0,
+            trained: [0; MAX_ACTORS],
+        }
+    }
+}
+
+/// A request for one uniformly sampled batch; served once the replay buffer has
+/// inserted at least `min_inserted` transitions (so an episode's transitions are in
+/// before the updates it triggers).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+pub struct SampleRequest {
+    pub batch: u32,
+    pub _pad: u32,
+    pub min_inserted: u64,
+}
+
+/// Run-wide commands of the learner (the run's owner).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
+pub struct ControlMsg {
+    pub command: u32,
+    pub _pad: u32,
+}
+
+impl ControlMsg {
+    /// The initial weights are out: actors may act.
+    pub const START: u32 = 1;
+    /// The run is over: every process finishes and exits.
+    pub const SHUTDOWN: u32 = 2;
+}
+
+/// The processes of a run, each with its own wake-up event.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Role {
+    Replay,
+    Learner,
+    Actors,
+}
+
+impl Role {
+    fn name(self) -> &'static str {
+        match self {
+            Role::Replay => "replay",
+            Role::Learner => "learner",
+            Role::Actors => "actors",
+        }
+    }
+}
+
+/// An IPC failure, naming what failed.
+#[derive(Debug, thiserror::Error)]
+#[error("iceoryx2 {what}: {detail}")]
+pub struct IpcError {
+    pub what: String,
+    pub detail: String,
+}
+
+fn err(what: impl Into<String>) -> impl FnOnce(&dyn std::fmt::Debug) -> IpcError {
+    let what = what.into();
+    move |e| IpcError {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+macro_rules! ipc {
+    ($e:expr, $what:expr) => {
+        $e.map_err(|e| err($what)(&e))
+    };
+}
+
+/// The node of one process plus the run's service names.
+pub struct Bus {
+    pub node: Node<Service>,
+    run_id: String,
+    /// Set by SIGINT / SIGTERM (our own handler: iceoryx2's reported a termination
+    /// request on the first check of a fresh process).
+    terminate: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+/// Loads `configs/iceoryx2.toml` (by absolute path) as the process-wide iceoryx2 config and
+/// quietens iceoryx2's logs to errors.
+pub fn setup(config_file: &std::path::Path) -> Result<(), IpcError> {
+    set_log_level(LogLevel::Error);
+    let path = config_file.canonicalize().map_err(|e| IpcError {
+        what: format!("config {}", config_file.display()),
+        detail: e.to_string(),
+    })?;
+    let fp = ipc!(
+        FilePath::new(path.display().to_string().as_bytes()),
+        format!("config path {}", path.display())
+    )?;
+    ipc!(
+        Config::setup_global_config_from_file(&fp),
+        format!("config {}", path.display())
+    )?;
+    Ok(())
+}
+
+impl Bus {
+    /// A node for one process of run `run_id` (call [`setup`] first).
+    pub fn open(run_id: &str, process: &str) -> Result<Self, IpcError> {
+        let name = ipc!(NodeName::new(process), "node name")?;
+        let node = ipc!(
+            NodeBuilder::new()
+                .name(&name)
+                .signal_handling_mode(SignalHandlingMode::Disabled)
+                .create::<Service>(),
+            "node"
+        )?;
+        let terminate = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+            ipc!(
+                signal_hook::flag::register(signal, terminate.clone()),
+                "signal handler"
+            )?;
+        }
+        Ok(Self {
+            node,
+            run_id: run_id.to_string(),
+            terminate,
+        })
+    }
+
+    fn service_name(&self, service: &str) -> Result<ServiceName, IpcError> {
+        ipc!(
+            ServiceName::new(&format!("ebe/{}/{}", self.run_id, service)),
+            "service name"
+        )
+    }
+
+    /// Whether SIGINT / SIGTERM arrived.
+    pub fn terminated(&self) -> bool {
+        self.terminate.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    fn transitions(
+        &self,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Service, [Transition], ()>,
+        IpcError,
+    > {
+        ipc!(
+            self.node
+                .service_builder(&self.service_name("transitions")?)
+                .publish_subscribe::<[Transition]>()
+                .enable_safe_overflow(false)
+                .history_size(0)
+                .subscriber_max_buffer_size(64)
+                .subscriber_max_borrowed_samples(4)
+                .max_publishers(MAX_ACTORS + 2)
+                .max_subscribers(2)
+                .max_nodes(MAX_ACTORS + 8)
+                .open_or_create(),
+            "service transitions"
+        )
+    }
+
+    pub fn transitions_publisher(&self) -> Result<Publisher<[Transition]>, IpcError> {
+        ipc!(
+            self.transitions()?
+                .publisher_builder()
+                .initial_max_slice_len(SLICE)
+                .max_loaned_samples(2)
+                .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+                .create(),
+            "publisher transitions"
+        )
+    }
+
+    pub fn transitions_subscriber(&self) -> Result<Subscriber<[Transition]>, IpcError> {
+        ipc!(
+            self.transitions()?
+                .subscriber_builder()
+                .buffer_size(64)
+                .create(),
+            "subscriber transitions"
+        )
+    }
+
+    fn episodes(
+        &self,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Service, EpisodeMsg, ()>,
+        IpcError,
+    > {
+        ipc!(
+            self.node
+                .service_builder(&self.service_name("episodes")?)
+                .publish_subscribe::<EpisodeMsg>()
+                .enable_safe_overflow(false)
+                .history_size(0)
+                .subscriber_max_buffer_size(256)
+                .subscriber_max_borrowed_samples(4)
+                .max_publishers(MAX_ACTORS + 2)
+                .max_subscribers(2)
+                .max_nodes(MAX_ACTORS + 8)
+                .open_or_create(),
+            "service episodes"
+        )
+    }
+
+    pub fn episodes_publisher(&self) -> Result<Publisher<EpisodeMsg>, IpcError> {
+        ipc!(
+            self.episodes()?
+                .publisher_builder()
+                .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+                .create(),
+            "publisher episodes"
+        )
+    }
+
+    pub fn episodes_subscriber(&self) -> Result<Subscriber<EpisodeMsg>, IpcError> {
+        ipc!(
+            self.episodes()?
+                .subscriber_builder()
+                .buffer_size(256)
+                .create(),
+            "subscriber episodes"
+        )
+    }
+
+    fn weights(
+        &self,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+            Service,
+            [f32],
+            WeightsHeader,
+        >,
+        IpcError,
+    > {
+        ipc!(
+            self.node
+                .service_builder(&self.service_name("weights")?)
+                .publish_subscribe::<[f32]>()
+                .user_header::<WeightsHeader>()
+                .enable_safe_overflow(true)
+                .history_size(1)
+                .subscriber_max_buffer_size(2)
+                .subscriber_max_borrowed_samples(2)
+                .max_publishers(1)
+                .max_subscribers(MAX_ACTORS + 2)
+                .max_nodes(MAX_ACTORS + 8)
+                .open_or_create(),
+            "service weights"
+        )
+    }
+
+    /// The weights publisher; `max_len` is the most f32 one message carries.
+    pub fn weights_publisher(
+        &self,
+        max_len: usize,
+    ) -> Result<Publisher<[f32], WeightsHeader>, IpcError> {
+        ipc!(
+            self.weights()?
+                .publisher_builder()
+                .initial_max_slice_len(max_len)
+                .max_loaned_samples(1)
+                .create(),
+            "publisher weights"
+        )
+    }
+
+    pub fn weights_subscriber(&self) -> Result<Subscriber<[f32], WeightsHeader>, IpcError> {
+        ipc!(
+            self.weights()?.subscriber_builder().buffer_size(2).create(),
+            "subscriber weights"
+        )
+    }
+
+    fn control(
+        &self,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Service, ControlMsg, ()>,
+        IpcError,
+    > {
+        ipc!(
+            self.node
+                .service_builder(&self.service_name("control")?)
+                .publish_subscribe::<ControlMsg>()
+                .enable_safe_overflow(true)
+                .history_size(1)
+                .subscriber_max_buffer_size(4)
+                .subscriber_max_borrowed_samples(2)
+                .max_publishers(2)
+                .max_subscribers(MAX_ACTORS + 4)
+                .max_nodes(MAX_ACTORS + 8)
+                .open_or_create(),
+            "service control"
+        )
+    }
+
+    pub fn control_publisher(&self) -> Result<Publisher<ControlMsg>, IpcError> {
+        ipc!(
+            self.control()?.publisher_builder().create(),
+            "publisher control"
+        )
+    }
+
+    pub fn control_subscriber(&self) -> Result<Subscriber<ControlMsg>, IpcError> {
+        ipc!(
+            self.control()?.subscriber_builder().buffer_size(4).create(),
+            "subscriber control"
+        )
+    }
+
+    fn sample(
+        &self,
+    ) -> Result<
+        iceoryx2::service::port_factory::request_response::PortFactory<
+            Service,
+            SampleRequest,
+            (),
+            [Transition],
+            (),
+        >,
+        IpcError,
+    > {
+        ipc!(
+            self.node
+                .service_builder(&self.service_name("sample")?)
+                .request_response::<SampleRequest, [Transition]>()
+                .enable_safe_overflow_for_requests(false)
+                .enable_safe_overflow_for_responses(false)
+                .max_active_requests_per_client(2)
+                .max_response_buffer_size(2)
+                .max_servers(1)
+                .max_clients(2)
+                .max_nodes(MAX_ACTORS + 8)
+                .open_or_create(),
+            "service sample"
+        )
+    }
+
+    pub fn sample_server(&self, max_batch: usize) -> Result<SampleServer, IpcError> {
+        ipc!(
+            self.sample()?
+                .server_builder()
+                .initial_max_slice_len(max_batch)
+                .create(),
+            "server sample"
+        )
+    }
+
+    pub fn sample_client(&self) -> Result<SampleClient, IpcError> {
+        ipc!(self.sample()?.client_builder().create(), "client sample")
+    }
+
+    fn event(
+        &self,
+        role: Role,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Service>, IpcError> {
+        ipc!(
+            self.node
+                .service_builder(&self.service_name(&format!("wake/{}", role.name()))?)
+                .event()
+                .max_listeners(MAX_ACTORS + 2)
+                .max_notifiers(MAX_ACTORS + 4)
+                .max_nodes(MAX_ACTORS + 8)
+                .open_or_create(),
+            "service wake"
+        )
+    }
+
+    /// A notifier that wakes the process(es) of `role`.
+    pub fn notifier(&self, role: Role) -> Result<Notifier, IpcError> {
+        ipc!(self.event(role)?.notifier_builder().create(), "notifier")
+    }
+
+    /// The wake-up listener of this process's `role`.
+    pub fn listener(&self, role: Role) -> Result<Listener, IpcError> {
+        ipc!(self.event(role)?.listener_builder().create(), "listener")
+    }
+}
+
+/// Blocks until woken (or `timeout`), then drains pending wake-ups.
+pub fn wait(listener: &Listener, timeout: Duration) {
+    let _ = listener.timed_wait(|_| {}, timeout);
+    let _ = listener.try_wait(|_| {});
+}
+
+/// Publishes `items` as one slice, repeating the send until it reached `receivers`
+/// subscribers (the start-up race drops a send into a full buffer before the subscriber's
+/// first receive). Fails after `deadline`.
+pub fn publish_slice(
+    publisher: &Publisher<[Transition]>,
+    items: &[Transition],
+    receivers: usize,
+    deadline: Duration,
+) -> Result<(), IpcError> {
+    let start = Instant::now();
+    loop {
+        let sample = ipc!(publisher.loan_slice_uninit(items.len()), "loan transitions")?;
+        let sample = sample.write_from_slice(items);
+        let reached = ipc!(sample.send(), "send transitions")?;
+        if reached >= receivers {
+            return Ok(());
+        }
+        if start.elapsed() > deadline {
+            return Err(IpcError {
+                what: "send transitions".into(),
+                detail: format!("reached {reached} of {receivers} subscribers within {deadline:?}"),
+            });
+        }
+        let _ = publisher.update_connections();
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// Sends one value, repeating until it reached `receivers` subscribers (as [`publish_slice`]).
+pub fn publish_copy<T: Copy + std::fmt::Debug + ZeroCopySend>(
+    publisher: &Publisher<T>,
+    value: T,
+    receivers: usize,
+    deadline: Duration,
+) -> Result<(), IpcError> {
+    let start = Instant::now();
+    loop {
+        let reached = ipc!(publisher.send_copy(value), "send")?;
+        if reached >= receivers {
+            return Ok(());
+        }
+        if start.elapsed() > deadline {
+            return Err(IpcError {
+                what: "send".into(),
+                detail: format!("reached {reached} of {receivers} subscribers within {deadline:?}"),
+            });
+        }
+        let _ = publisher.update_connections();
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// Removes the shared-memory resources of dead processes (e.g. after `kill -9`); returns
+/// how many dead nodes were cleaned.
+pub fn cleanup_stale(bus: &Bus) -> u64 {
+    bus.node.try_cleanup_dead_nodes().cleanups
+}

@@ -1,0 +1,235 @@
+//! `learner run`: the learner process of a distributed run. At each episode end an actor
+//! reports, the gradient steps on batches requested from the replay process (the same
+//! [`Trainer`] as train-local), then the weights for the actors. Runtime code only: the
+//! loss math is in `methods/`.
+//!
+//! Modes (`runtime.mode`): `sync` trains after every episode end in arrival order (actors
+//! wait past `runtime.max_backlog`, so the ratio is exactly `gradient_steps` per episode);
+//! `async` accounts every pending episode end but trains once per drain, so the ratio
+//! drops when the learner falls behind. Both measure the achieved ratio and policy lag.
+
+use crate::train_local::{create_run_dir, TrainReport, Trainer};
+use actor::acting::{EpisodeSummary, PolicyWeights};
+use common::config::Mode;
+use common::ipc::{self, Bus, ControlMsg, EpisodeMsg, Role, WeightsHeader, MAX_ACTORS};
+use common::Config;
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+/// What the learner counted.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct LearnerCounters {
+    pub episodes: u64,
+    pub env_steps: u64,
+    pub learner_steps: u64,
+    pub weight_version: u64,
+    /// Gradient steps per episode end achieved.
+    pub gradient_steps_per_episode: f64,
+    /// Policy lag: the learner's version minus the version an episode acted with.
+    pub mean_policy_lag: f64,
+    pub max_policy_lag: u64,
+    /// Transitions the actors report published, and batches sampled.
+    pub published: u64,
+    pub sampled: u64,
+    pub per_actor_published: Vec<u64>,
+    pub per_actor_episodes: Vec<u64>,
+    pub wall_seconds: f64,
+}
+
+/// The weights message: header and the policies' flat weights back to back.
+fn weights_message(policies: &[PolicyWeights], header: &mut WeightsHeader) -> Vec<f32> {
+    header.policies = policies.len() as u32;
+    let mut payload = Vec::new();
+    for (i, p) in policies.iter().enumerate() {
+        header.layout_hashes[i] = p.layout.hash();
+        header.lengths[i] = p.weights.len() as u64;
+        payload.extend_from_slice(&p.weights);
+    }
+    payload
+}
+
+/// Runs the learner of `cfg` until `train.total_env_steps`, then shuts the run down.
+pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
+    let start = Instant::now();
+    let run_dir = create_run_dir(cfg, Some(&cfg.runtime.run_id))?;
+    ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
+    let bus = Bus::open(&cfg.runtime.run_id, "learner")?;
+    let episodes = bus.episodes_subscriber()?;
+    let client = bus.sample_client()?;
+    let control = bus.control_publisher()?;
+    let listener = bus.listener(Role::Learner)?;
+    let wake_actors = bus.notifier(Role::Actors)?;
+    let wake_replay = bus.notifier(Role::Replay)?;
+
+    let mut trainer = Trainer::new(cfg, &run_dir)?;
+    let max_len: usize = trainer.policies().iter().map(|p| p.weights.len()).sum();
+    let weights = bus.weights_publisher(max_len)?;
+    let mut header = WeightsHeader::default();
+    let publish = |trainer: &Trainer, header: &mut WeightsHeader| -> anyhow::Result<()> {
+        let c = trainer.counters();
+        header.version = c.weight_version;
+        header.learner_steps = c.learner_steps;
+        header.env_steps = c.env_steps;
+        header.episodes = c.episodes;
+        let payload = weights_message(&trainer.policies(), header);
+        let sample = weights
+            .loan_slice_uninit(payload.len())
+            .map_err(|e| anyhow::anyhow!("loan weights: {e:?}"))?;
+        let mut sample = sample.write_from_slice(&payload);
+        *sample.user_header_mut() = *header;
+        sample
+            .send()
+            .map_err(|e| anyhow::anyhow!("send weights: {e:?}"))?;
+        let _ = wake_actors.notify();
+        Ok(())
+    };
+    publish(&trainer, &mut header)?;
+    ipc::publish_copy(
+        &control,
+        ControlMsg {
+            command: ControlMsg::START,
+            _pad: 0,
+        },
+        0,
+        Duration::ZERO,
+    )?;
+
+    let timeout = Duration::from_secs_f64(cfg.runtime.peer_timeout);
+    let mut c = LearnerCounters {
+        per_actor_published: vec![0; MAX_ACTORS],
+        per_actor_episodes: vec![0; cfg.runtime.actors as usize],
+        ..Default::default()
+    };
+    let mut lag_sum = 0u64;
+    let mut pending: VecDeque<EpisodeMsg> = VecDeque::new();
+    let mut last_heard = Instant::now();
+    let result = (|| -> anyhow::Result<()> {
+        while !trainer.done() {
+            while let Some(s) = episodes
+                .receive()
+                .map_err(|e| anyhow::anyhow!("receive episodes: {e:?}"))?
+            {
+                pending.push_back(*s.payload());
+            }
+            if pending.is_empty() {
+                anyhow::ensure!(!bus.terminated(), "learner: terminated");
+                anyhow::ensure!(
+                    last_heard.elapsed() < timeout,
+                    "learner: no episode from any actor for {timeout:?}"
+                );
+                ipc::wait(&listener, Duration::from_millis(100));
+                continue;
+            }
+            last_heard = Instant::now();
+            // Sync: one episode end at a time; async: all pending, training once.
+            let take = match cfg.runtime.mode {
+                Mode::Sync => 1,
+                Mode::Async => pending.len(),
+            };
+            for k in 0..take {
+                let msg = pending.pop_front().expect("pending episode");
+                let a = msg.actor as usize;
+                anyhow::ensure!(
+                    a < cfg.runtime.actors as usize,
+                    "episode from unknown actor {a}"
+                );
+                c.per_actor_published[a] = msg.published_total;
+                c.per_actor_episodes[a] += 1;
+                let published: u64 = c.per_actor_published.iter().sum();
+                let replay_len = (published as usize).min(cfg.replay.capacity);
+                let lag = trainer.counters().weight_version - msg.weight_version;
+                lag_sum += lag;
+                c.max_policy_lag = c.max_policy_lag.max(lag);
+                let train = k + 1 == take;
+                trainer.episode_end(
+                    msg.actor,
+                    &EpisodeSummary::from(&msg),
+                    replay_len,
+                    train,
+                    |batch| {
+                        request_batch(
+                            &client,
+                            &listener,
+                            &wake_replay,
+                            cfg.algo.batch_size,
+                            published,
+                            timeout,
+                            batch,
+                        )?;
+                        c.sampled += batch.len() as u64;
+                        Ok(())
+                    },
+                )?;
+                header.trained[a] = msg.episode + 1;
+                if trainer.done() {
+                    break;
+                }
+            }
+            publish(&trainer, &mut header)?;
+        }
+        Ok(())
+    })();
+    // Whatever happened, tell every process the run is over.
+    let _ = ipc::publish_copy(
+        &control,
+        ControlMsg {
+            command: ControlMsg::SHUTDOWN,
+            _pad: 0,
+        },
+        0,
+        Duration::ZERO,
+    );
+    let _ = wake_actors.notify();
+    let _ = wake_replay.notify();
+    result?;
+
+    let t = trainer.counters();
+    c.episodes = t.episodes;
+    c.env_steps = t.env_steps;
+    c.learner_steps = t.learner_steps;
+    c.weight_version = t.weight_version;
+    c.gradient_steps_per_episode = t.learner_steps as f64 / t.episodes.max(1) as f64;
+    c.mean_policy_lag = lag_sum as f64 / t.episodes.max(1) as f64;
+    c.per_actor_published.truncate(cfg.runtime.actors as usize);
+    c.published = c.per_actor_published.iter().sum();
+    let report = trainer.finish()?;
+    c.wall_seconds = start.elapsed().as_secs_f64();
+    Ok((report, c))
+}
+
+/// Asks replay for one batch (after it holds `min_inserted` transitions) and waits for it.
+fn request_batch(
+    client: &ipc::SampleClient,
+    listener: &ipc::Listener,
+    wake_replay: &ipc::Notifier,
+    batch: usize,
+    min_inserted: u64,
+    timeout: Duration,
+    out: &mut Vec<common::Transition>,
+) -> anyhow::Result<()> {
+    let request = ipc::SampleRequest {
+        batch: batch as u32,
+        _pad: 0,
+        min_inserted,
+    };
+    let pending = client
+        .send_copy(request)
+        .map_err(|e| anyhow::anyhow!("send sample request: {e:?}"))?;
+    let _ = wake_replay.notify();
+    let since = Instant::now();
+    loop {
+        if let Some(response) = pending
+            .receive()
+            .map_err(|e| anyhow::anyhow!("receive sample response: {e:?}"))?
+        {
+            out.clear();
+            out.extend_from_slice(response.payload());
+            return Ok(());
+        }
+        anyhow::ensure!(
+            since.elapsed() < timeout,
+            "learner: no sample from replay for {timeout:?}"
+        );
+        ipc::wait(listener, Duration::from_millis(2));
+    }
+}
