@@ -115,6 +115,16 @@ pub fn run(cfg: &Config, actor: u32) -> anyhow::Result<ActorCounters> {
     let timeout = Duration::from_secs_f64(cfg.runtime.peer_timeout);
     let deadline = timeout;
     let mut slice: Vec<Transition> = Vec::with_capacity(SLICE);
+    // The run is over once the learner says so (or a signal arrives).
+    let shut = std::cell::Cell::new(false);
+    let stop = || {
+        while let Ok(Some(m)) = control.receive() {
+            if m.command == ControlMsg::SHUTDOWN {
+                shut.set(true);
+            }
+        }
+        shut.get() || bus.terminated()
+    };
 
     for episode in 0u64.. {
         // The newest weights; in sync mode, wait until the learner has caught up.
@@ -162,32 +172,31 @@ pub fn run(cfg: &Config, actor: u32) -> anyhow::Result<ActorCounters> {
         let fraction = h.env_steps as f64 / cfg.train.total_env_steps as f64;
 
         let seed = seeds::episode_seed(master, actor, episode);
-        let mut failed = None;
-        let summary = run_episode(
-            env.as_mut(),
-            &mut agent,
-            seed,
-            fraction,
-            false,
-            (actor, episode as u32),
-            |t| {
-                slice.push(*t);
-                if slice.len() == SLICE && failed.is_none() {
-                    failed = ipc::publish_slice(&transitions, &slice, 1, deadline).err();
-                    slice.clear();
-                    let _ = wake_replay.notify();
+        // Transitions go out in slices as they come; counted once delivered.
+        let mut outcome: Result<ipc::Sent, ipc::IpcError> = Ok(ipc::Sent::Delivered);
+        let mut published = 0u64;
+        let mut flush = |slice: &mut Vec<Transition>| {
+            if !slice.is_empty() && matches!(outcome, Ok(ipc::Sent::Delivered)) {
+                outcome = ipc::publish_slice(&transitions, slice, 1, deadline, &stop);
+                if matches!(outcome, Ok(ipc::Sent::Delivered)) {
+                    published += slice.len() as u64;
                 }
-            },
-        );
-        if let Some(e) = failed {
-            return Err(e.into());
-        }
-        if !slice.is_empty() {
-            ipc::publish_slice(&transitions, &slice, 1, deadline)?;
+                let _ = wake_replay.notify();
+            }
             slice.clear();
+        };
+        let ids = (actor, episode as u32);
+        let summary = run_episode(env.as_mut(), &mut agent, seed, fraction, false, ids, |t| {
+            slice.push(*t);
+            if slice.len() == SLICE {
+                flush(&mut slice);
+            }
+        });
+        flush(&mut slice);
+        c.published += published;
+        if outcome? == ipc::Sent::Stopped {
+            return Ok(c);
         }
-        let _ = wake_replay.notify();
-        c.published += summary.length as u64;
         c.env_steps += summary.length as u64;
         c.episodes += 1;
         c.last_version = summary.weight_version;
@@ -206,7 +215,9 @@ pub fn run(cfg: &Config, actor: u32) -> anyhow::Result<ActorCounters> {
             terms: summary.terms,
             epsilon: summary.epsilon,
         };
-        ipc::publish_copy(&episodes, msg, 1, deadline)?;
+        if ipc::publish_copy(&episodes, msg, 1, deadline, &stop)? == ipc::Sent::Stopped {
+            return Ok(c);
+        }
         let _ = wake_learner.notify();
     }
     Ok(c)

@@ -471,22 +471,34 @@ pub fn wait(listener: &Listener, timeout: Duration) {
     let _ = listener.try_wait(|_| {});
 }
 
+/// Whether a repeated send got through.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Sent {
+    Delivered,
+    /// `stop` said the run is over before the send reached its subscribers.
+    Stopped,
+}
+
 /// Publishes `items` as one slice, repeating the send until it reached `receivers`
 /// subscribers (the start-up race drops a send into a full buffer before the subscriber's
-/// first receive). Fails after `deadline`.
+/// first receive), or until `stop()` says the run is over. Fails after `deadline`.
 pub fn publish_slice(
     publisher: &Publisher<[Transition]>,
     items: &[Transition],
     receivers: usize,
     deadline: Duration,
-) -> Result<(), IpcError> {
+    stop: &dyn Fn() -> bool,
+) -> Result<Sent, IpcError> {
     let start = Instant::now();
     loop {
         let sample = ipc!(publisher.loan_slice_uninit(items.len()), "loan transitions")?;
         let sample = sample.write_from_slice(items);
         let reached = ipc!(sample.send(), "send transitions")?;
         if reached >= receivers {
-            return Ok(());
+            return Ok(Sent::Delivered);
+        }
+        if stop() {
+            return Ok(Sent::Stopped);
         }
         if start.elapsed() > deadline {
             return Err(IpcError {
@@ -505,12 +517,16 @@ pub fn publish_copy<T: Copy + std::fmt::Debug + ZeroCopySend>(
     value: T,
     receivers: usize,
     deadline: Duration,
-) -> Result<(), IpcError> {
+    stop: &dyn Fn() -> bool,
+) -> Result<Sent, IpcError> {
     let start = Instant::now();
     loop {
         let reached = ipc!(publisher.send_copy(value), "send")?;
         if reached >= receivers {
-            return Ok(());
+            return Ok(Sent::Delivered);
+        }
+        if stop() {
+            return Ok(Sent::Stopped);
         }
         if start.elapsed() > deadline {
             return Err(IpcError {

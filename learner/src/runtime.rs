@@ -92,6 +92,7 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
         },
         0,
         Duration::ZERO,
+        &|| false,
     )?;
 
     let timeout = Duration::from_secs_f64(cfg.runtime.peer_timeout);
@@ -178,6 +179,7 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
         },
         0,
         Duration::ZERO,
+        &|| false,
     );
     let _ = wake_actors.notify();
     let _ = wake_replay.notify();

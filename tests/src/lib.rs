@@ -63,3 +63,185 @@ pub fn texts(out: &Output) -> (String, String) {
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
 }
+
+/// A distributed run started as the launcher does: replay, learner and N actors, each a
+/// real process, with its own iceoryx2 root and shared-memory prefix so that parallel
+/// tests never meet. Dropping it kills whatever still runs.
+pub struct Cluster {
+    pub run_dir: PathBuf,
+    pub runs_dir: PathBuf,
+    pub shm_prefix: String,
+    pub iox_root: PathBuf,
+    children: Vec<(String, std::process::Child)>,
+}
+
+/// A fresh, unique name for a test's run.
+pub fn unique(tag: &str) -> String {
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static N: AtomicU32 = AtomicU32::new(0);
+    format!(
+        "{tag}{}x{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    )
+}
+
+impl Cluster {
+    /// The config flags every process of this cluster gets, after the caller's `sets`.
+    pub fn flags(&self, config: &str, sets: &[String]) -> Vec<String> {
+        let mut v = vec!["--config".to_string(), config.to_string()];
+        for s in sets {
+            v.push("--set".into());
+            v.push(s.clone());
+        }
+        v
+    }
+
+    /// Starts replay, learner and `actors` actors of `config` with `sets`; `replay_args`
+    /// go to the replay process (e.g. `--slow-us`).
+    pub fn start(
+        tag: &str,
+        config: &str,
+        sets: &[&str],
+        actors: u32,
+        replay_args: &[&str],
+    ) -> Cluster {
+        let id = unique(tag);
+        let base = std::env::temp_dir().join(format!("cluster-{id}"));
+        let runs_dir = base.join("runs");
+        let iox_root = base.join("iox");
+        std::fs::create_dir_all(&iox_root).unwrap();
+        let shm_prefix = format!("ebt{id}_");
+        let shipped =
+            std::fs::read_to_string(workspace_root().join("configs/iceoryx2.toml")).unwrap();
+        let cfg = shipped
+            .replace("prefix = \"ebeac_\"", &format!("prefix = \"{shm_prefix}\""))
+            .replace(
+                "root-path = \"/tmp/iceoryx2/\"",
+                &format!("root-path = \"{}/\"", iox_root.display()),
+            );
+        let iox_cfg = base.join("iceoryx2.toml");
+        std::fs::write(&iox_cfg, cfg).unwrap();
+        let mut all: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        all.push(format!("runtime.run_id=\"{id}\""));
+        all.push(format!("runtime.actors={actors}"));
+        all.push(format!("train.runs_dir=\"{}\"", runs_dir.display()));
+        all.push(format!("runtime.iceoryx2_config=\"{}\"", iox_cfg.display()));
+        let run_dir = runs_dir.join(&id);
+        let logs = run_dir.join("logs");
+        std::fs::create_dir_all(&logs).unwrap();
+        let mut c = Cluster {
+            run_dir,
+            runs_dir,
+            shm_prefix,
+            iox_root,
+            children: Vec::new(),
+        };
+        let flags = c.flags(config, &all);
+        let spawn = |name: &str, bin_name: &str, args: Vec<String>| {
+            let mut cmd = bin(bin_name);
+            cmd.args(&args)
+                .stdin(Stdio::null())
+                .stdout(std::fs::File::create(logs.join(format!("{name}.out"))).unwrap())
+                .stderr(std::fs::File::create(logs.join(format!("{name}.log"))).unwrap());
+            (name.to_string(), cmd.spawn().expect("spawn"))
+        };
+        let mut replay = vec!["run".to_string()];
+        replay.extend(flags.clone());
+        replay.extend(replay_args.iter().map(|s| s.to_string()));
+        c.children.push(spawn("replay", "replay", replay));
+        let mut learner = vec!["run".to_string(), "--json".to_string()];
+        learner.extend(flags.clone());
+        c.children.push(spawn("learner", "learner", learner));
+        for a in 0..actors {
+            let mut args = vec!["run".to_string(), "--actor".to_string(), a.to_string()];
+            args.extend(flags.clone());
+            c.children.push(spawn(&format!("actor-{a}"), "actor", args));
+        }
+        c
+    }
+
+    /// Waits for every process (killing all after `timeout`); returns each exit code.
+    pub fn wait(&mut self, timeout: Duration) -> Vec<(String, Option<i32>)> {
+        let start = Instant::now();
+        let mut codes = Vec::new();
+        for (name, child) in self.children.iter_mut() {
+            loop {
+                if let Some(status) = child.try_wait().expect("wait") {
+                    codes.push((name.clone(), status.code()));
+                    break;
+                }
+                if start.elapsed() > timeout {
+                    let _ = child.kill();
+                    let _ = child.wait();
+                    codes.push((name.clone(), None));
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+        self.children.clear();
+        codes
+    }
+
+    /// A process's final counters (`<run dir>/counters/<name>.json`).
+    pub fn counters(&self, name: &str) -> serde_json::Value {
+        let p = self.run_dir.join("counters").join(format!("{name}.json"));
+        let text = std::fs::read_to_string(&p)
+            .unwrap_or_else(|e| panic!("{}: {e}\n{}", p.display(), self.logs()));
+        serde_json::from_str(&text).unwrap()
+    }
+
+    /// All processes' logs, for failure messages.
+    pub fn logs(&self) -> String {
+        let mut s = String::new();
+        if let Ok(dir) = std::fs::read_dir(self.run_dir.join("logs")) {
+            for f in dir.flatten() {
+                let text = std::fs::read_to_string(f.path()).unwrap_or_default();
+                let tail: String = text
+                    .lines()
+                    .rev()
+                    .take(15)
+                    .collect::<Vec<_>>()
+                    .into_iter()
+                    .rev()
+                    .collect::<Vec<_>>()
+                    .join("\n");
+                s += &format!("--- {}\n{tail}\n", f.path().display());
+            }
+        }
+        s
+    }
+
+    /// Shared-memory files of this cluster's nodes and services still in /dev/shm (the one
+    /// `*.global_mgmt` segment iceoryx2 keeps per config prefix is not per process).
+    pub fn leftover_shm(&self) -> Vec<String> {
+        std::fs::read_dir("/dev/shm")
+            .map(|d| {
+                d.flatten()
+                    .map(|f| f.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.starts_with(&self.shm_prefix) && !n.ends_with(".global_mgmt"))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for Cluster {
+    fn drop(&mut self) {
+        for (_, child) in self.children.iter_mut() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+        if let Ok(d) = std::fs::read_dir("/dev/shm") {
+            for f in d.flatten() {
+                if f.file_name()
+                    .to_string_lossy()
+                    .starts_with(&self.shm_prefix)
+                {
+                    let _ = std::fs::remove_file(f.path());
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,182 @@
+//! Runs through the real processes (replay, learner, actors over iceoryx2) on 2 cores with
+//! one actor: counters that match, the ratio of gradient steps per episode, advancing
+//! weights, clean exits and no leftovers, no loss with a slow replay, and the lockstep run
+//! that reproduces train-local exactly.
+
+use std::time::Duration;
+use tests::{bin, run, texts, Cluster};
+
+const WATCHDOG: Duration = Duration::from_secs(240);
+
+fn all_ok(c: &mut Cluster) {
+    let codes = c.wait(WATCHDOG);
+    for (name, code) in &codes {
+        assert_eq!(*code, Some(0), "{name} exited {code:?}\n{}", c.logs());
+    }
+    assert!(
+        c.leftover_shm().is_empty(),
+        "shared memory left: {:?}",
+        c.leftover_shm()
+    );
+}
+
+fn u(v: &serde_json::Value, k: &str) -> u64 {
+    v[k].as_u64().unwrap_or_else(|| panic!("{k} in {v}"))
+}
+
+/// Episodes of the run's episodes.csv: (weight_version, learner_steps) per row.
+fn episode_rows(c: &Cluster) -> Vec<Vec<String>> {
+    std::fs::read_to_string(c.run_dir.join("episodes.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect()
+}
+
+#[test]
+fn pendulum_through_the_processes() {
+    let sets = [
+        "train.total_env_steps=2000",
+        "algo.gradient_steps=50",
+        "train.eval_episodes=2",
+    ];
+    let mut c = Cluster::start("pend", "configs/pendulum/sac.toml", &sets, 1, &[]);
+    all_ok(&mut c);
+    let (actor, replay, learner) = (
+        c.counters("actor-0"),
+        c.counters("replay"),
+        c.counters("learner"),
+    );
+    // Nothing lost: every published transition was received and inserted.
+    assert_eq!(
+        u(&actor, "published"),
+        u(&replay, "received"),
+        "{actor} {replay}"
+    );
+    assert_eq!(u(&replay, "received"), u(&replay, "inserted"));
+    assert_eq!(replay["per_actor"][0], actor["published"]);
+    assert!(u(&learner, "published") <= u(&actor, "published"));
+    assert_eq!(
+        u(&learner, "sampled"),
+        u(&replay, "sampled"),
+        "every batch asked was served"
+    );
+    // Sync: exactly 50 gradient steps at every episode end once replay held a batch (the
+    // first 200-step episode is below min_replay = 256).
+    assert_eq!(u(&learner, "episodes"), 10);
+    assert_eq!(u(&learner, "learner_steps"), 50 * 9, "{learner}");
+    assert_eq!(u(&replay, "sampled"), 50 * 9 * 256);
+    // The weights advanced and the actor acted with new versions.
+    assert_eq!(u(&learner, "weight_version"), 9);
+    assert!(u(&actor, "weight_updates") >= 9, "{actor}");
+    let rows = episode_rows(&c);
+    let col = rows[0].iter().position(|h| h == "weight_version").unwrap();
+    let versions: Vec<u64> = rows[1..].iter().map(|r| r[col].parse().unwrap()).collect();
+    assert!(
+        versions.windows(2).all(|w| w[0] <= w[1]) && *versions.last().unwrap() >= 7,
+        "{versions:?}"
+    );
+    assert!(c.run_dir.join("checkpoint.safetensors").exists());
+}
+
+#[test]
+fn pick_and_lift_episodes_through_the_processes() {
+    let sets = [
+        "train.total_env_steps=400",
+        "train.eval_episodes=1",
+        "algo.min_replay=1",
+    ];
+    let mut c = Cluster::start("lift", "configs/pick-and-lift/ebe_ac.toml", &sets, 1, &[]);
+    all_ok(&mut c);
+    let (actor, replay, learner) = (
+        c.counters("actor-0"),
+        c.counters("replay"),
+        c.counters("learner"),
+    );
+    assert_eq!(u(&actor, "published"), u(&replay, "inserted"));
+    let episodes = u(&learner, "episodes");
+    assert!(episodes >= 4, "{learner}");
+    assert_eq!(
+        u(&learner, "learner_steps"),
+        50 * episodes,
+        "50 steps at every episode end"
+    );
+    assert!((learner["gradient_steps_per_episode"].as_f64().unwrap() - 50.0).abs() < 1e-9);
+}
+
+#[test]
+fn a_slow_replay_loses_nothing() {
+    // Async mode: the actor never waits for the learner and floods the transitions
+    // service; the replay consumer sleeps 3 ms per slice, so the 64-slice subscriber
+    // buffer fills and the publisher must block instead of dropping.
+    let sets = [
+        "train.total_env_steps=8000",
+        "runtime.mode=\"async\"",
+        "algo.gradient_steps=1",
+        "train.eval_every=0",
+        "train.eval_episodes=0",
+    ];
+    let mut c = Cluster::start(
+        "slow",
+        "configs/pendulum/sac.toml",
+        &sets,
+        1,
+        &["--slow-us", "3000"],
+    );
+    all_ok(&mut c);
+    let (actor, replay) = (c.counters("actor-0"), c.counters("replay"));
+    assert!(u(&actor, "published") >= 8000, "{actor}");
+    assert_eq!(
+        u(&actor, "published"),
+        u(&replay, "received"),
+        "{actor} {replay}"
+    );
+    assert_eq!(u(&replay, "received"), u(&replay, "inserted"));
+}
+
+#[test]
+fn lockstep_run_reproduces_train_local() {
+    // One actor, backlog 0: each episode acts with the weights its previous episode
+    // produced, exactly as train-local does, so episodes and learned weights are equal.
+    let sets = [
+        "train.total_env_steps=1400",
+        "runtime.max_backlog=0",
+        "algo.gradient_steps=40",
+        "train.eval_episodes=2",
+    ];
+    let mut c = Cluster::start("lock", "configs/pendulum/ebe_ac.toml", &sets, 1, &[]);
+    all_ok(&mut c);
+    let mut local = bin("learner");
+    local.args([
+        "train-local",
+        "--config",
+        "configs/pendulum/ebe_ac.toml",
+        "--run-id",
+        "local",
+    ]);
+    for s in sets {
+        local.args(["--set", s]);
+    }
+    local
+        .arg("--set")
+        .arg(format!("train.runs_dir=\"{}\"", c.runs_dir.display()));
+    let out = run(local, WATCHDOG);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    let local_dir = c.runs_dir.join("local");
+    let read = |d: &std::path::Path, f: &str| std::fs::read(d.join(f)).unwrap();
+    assert_eq!(
+        String::from_utf8(read(&c.run_dir, "episodes.csv")).unwrap(),
+        String::from_utf8(read(&local_dir, "episodes.csv")).unwrap(),
+        "same episodes"
+    );
+    assert_eq!(
+        read(&c.run_dir, "updates.csv"),
+        read(&local_dir, "updates.csv"),
+        "same updates"
+    );
+    assert_eq!(
+        read(&c.run_dir, "checkpoint.safetensors"),
+        read(&local_dir, "checkpoint.safetensors"),
+        "same weights, optimizer state and counters"
+    );
+}
