@@ -1,32 +1,102 @@
 #!/usr/bin/env bash
-# The main job. Until the distributed runtime exists (Step 3), this runs the scripted-expert
-# demo: set-up and build (deploy/bootstrap.sh), then the expert's success rate over 50
-# seeded episodes and pictures of a state and of an expert episode, written to
-# runs/<run-id>/.
+# The main job: a distributed run on this machine. Sets up and builds if needed
+# (deploy/bootstrap.sh), then starts the replay process, the learner and N actors (their
+# seeds derive from the config's master seed and their index), shows the learner's
+# progress, and stops everything cleanly at the end of the run or on Ctrl-C. Exits
+# non-zero if any process failed (130 after Ctrl-C). Results: runs/<run-id>/ (config, CSVs, checkpoint,
+# counters/, logs/).
 #
 # Usage: deploy/local.sh [N] [--config FILE] [--set section.key=value ...]
-#   N (actors) is accepted for the command line of Step 3 and not used yet.
-#   Default config: configs/pick-and-lift/expert.toml.
+#   N actors (default 1); default config configs/pick-and-lift/ebe_ac.toml, shortened to
+#   50,000 env steps (override with --set train.total_env_steps=...).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-config=$root/configs/pick-and-lift/expert.toml
-sets=()
+actors=1
+config=$root/configs/pick-and-lift/ebe_ac.toml
+sets=(--set train.total_env_steps=50000)
 if [[ $# -gt 0 && $1 =~ ^[0-9]+$ ]]; then
+  actors=$1
   shift
 fi
 while [[ $# -gt 0 ]]; do
   case $1 in
     --config) config=${2:?--config needs a file}; shift 2 ;;
     --set) sets+=(--set "${2:?--set needs KEY=VALUE}"); shift 2 ;;
-    -h|--help) sed -n '2,10p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
     *) echo "deploy/local.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
 
 "$root/deploy/bootstrap.sh"
-actor=$root/target/release/actor
-run_dir=$root/runs/expert-$(date +%Y%m%d-%H%M%S)
-mkdir -p "$run_dir"
-"$actor" expert --config "$config" "${sets[@]}" --episodes 50 | tee "$run_dir/expert.txt"
-"$actor" render --config "$config" "${sets[@]}" --out "$run_dir"
+bin=$root/target/release
+name=$(basename "$(dirname "$config")")-$(basename "$config" .toml)
+run_id=$name-$(date +%Y%m%d-%H%M%S)
+run_dir=$root/runs/$run_id
+common=(--config "$config" "${sets[@]}"
+  --set "runtime.run_id=\"$run_id\"" --set "runtime.actors=$actors"
+  --set "runtime.iceoryx2_config=\"$root/configs/iceoryx2.toml\"" --set "train.runs_dir=\"$root/runs\"")
+# Bad input stops here with exit code 2: nothing started, nothing written.
+"$bin/learner" check "${common[@]}" > /dev/null
+
+mkdir -p "$run_dir/logs"
+cd "$root"
+names=()
+pids=()
+start() { # name, command...
+  local name=$1; shift
+  "$@" > "$run_dir/logs/$name.out" 2> "$run_dir/logs/$name.log" &
+  names+=("$name")
+  pids+=($!)
+}
+start replay "$bin/replay" run "${common[@]}"
+start learner "$bin/learner" run "${common[@]}" --json
+for ((i = 0; i < actors; i++)); do
+  start "actor-$i" "$bin/actor" run "${common[@]}" --actor "$i"
+done
+echo "run $run_id: replay, learner and $actors actor(s) started; logs in $run_dir/logs" >&2
+tail -n +1 -F "$run_dir/logs/learner.log" 2> /dev/null &
+tail_pid=$!
+
+stop_all() {
+  for pid in "${pids[@]}"; do kill -TERM "$pid" 2> /dev/null || true; done
+}
+interrupted=0
+trap 'echo "stopping: the learner saves the run as it stands" >&2; interrupted=1; stop_all' INT TERM
+
+# Wait for the learner (it shuts the run down); if another process dies first, stop all.
+failed=0
+learner_pid=${pids[1]}
+while kill -0 "$learner_pid" 2> /dev/null; do
+  for k in "${!pids[@]}"; do
+    pid=${pids[$k]}
+    if ! kill -0 "$pid" 2> /dev/null && [[ $pid != "$learner_pid" ]]; then
+      if ! wait "$pid"; then
+        echo "${names[$k]} died: see $run_dir/logs/${names[$k]}.log; stopping the run" >&2
+        failed=1
+        stop_all
+      fi
+      pids[$k]=0
+    fi
+  done
+  sleep 1
+done
+# The others exit on the learner's shutdown; give them a moment, then make sure.
+for k in "${!pids[@]}"; do
+  pid=${pids[$k]}
+  [[ $pid == 0 ]] && continue
+  for _ in $(seq 50); do kill -0 "$pid" 2> /dev/null || break; sleep 0.2; done
+  kill -TERM "$pid" 2> /dev/null || true
+  if ! wait "$pid"; then
+    echo "${names[$k]} failed: see $run_dir/logs/${names[$k]}.log" >&2
+    failed=1
+  fi
+done
+kill "$tail_pid" 2> /dev/null || true
+wait "$tail_pid" 2> /dev/null || true
+if [[ -f $run_dir/counters/learner.json ]]; then
+  echo "learner: $(cat "$run_dir/counters/learner.json")"
+  echo "replay:  $(cat "$run_dir/counters/replay.json" 2> /dev/null)"
+fi
 echo "results in $run_dir"
+if [[ $failed == 0 && $interrupted == 1 ]]; then exit 130; fi
+exit $failed

@@ -54,6 +54,11 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Check a config (with its --set overrides) and print it resolved; exit 2 if bad.
+    Check {
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
     /// Check the libtorch this binary runs on (links, loads, computes).
     Info {
         #[arg(long, default_value_t = 1)]
@@ -119,6 +124,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             cfg.algo.method = method;
             let report = crate::bench::bench_update(&cfg, steps, warmup);
             print(&report, json)?;
+        }
+        Command::Check { config } => {
+            print!("{}", config.load()?.to_toml());
         }
         Command::Info { threads, json } => {
             let info = crate::torch_check::torch_info(threads);

@@ -106,6 +106,10 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
     let mut last_heard = Instant::now();
     let result = (|| -> anyhow::Result<()> {
         while !trainer.done() {
+            if bus.terminated() {
+                tracing::info!("learner: interrupted, saving the run as it stands");
+                break;
+            }
             while let Some(s) = episodes
                 .receive()
                 .map_err(|e| anyhow::anyhow!("receive episodes: {e:?}"))?
@@ -113,7 +117,6 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
                 pending.push_back(*s.payload());
             }
             if pending.is_empty() {
-                anyhow::ensure!(!bus.terminated(), "learner: terminated");
                 anyhow::ensure!(
                     last_heard.elapsed() < timeout,
                     "learner: no episode from any actor for {timeout:?}"

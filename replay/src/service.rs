@@ -7,6 +7,9 @@ use common::ipc::{self, Bus, ControlMsg, IpcError, Role};
 use common::{seeds, Config, Transition};
 use std::time::{Duration, Instant};
 
+/// How long the replay process keeps serving after a termination signal.
+const SIGNAL_GRACE: Duration = Duration::from_secs(20);
+
 /// What the replay process counted; `inserted - len` were evicted (FIFO), nothing else
 /// leaves the buffer.
 #[derive(Clone, Debug, Default, serde::Serialize)]
@@ -64,6 +67,7 @@ pub fn run(cfg: &Config, slow: Duration) -> anyhow::Result<ReplayCounters> {
         Ok(n)
     };
 
+    let mut signalled: Option<Instant> = None;
     loop {
         drain(&mut buffer, &mut c)?;
         while let Some(request) = server
@@ -103,7 +107,12 @@ pub fn run(cfg: &Config, slow: Duration) -> anyhow::Result<ReplayCounters> {
         {
             shutdown |= m.command == ControlMsg::SHUTDOWN;
         }
-        if shutdown || bus.terminated() {
+        // On SIGINT / SIGTERM keep serving until the learner, which finishes its update
+        // block and saves the run, says shutdown (or the grace period ends).
+        if bus.terminated() && signalled.is_none() {
+            signalled = Some(Instant::now());
+        }
+        if shutdown || signalled.is_some_and(|t| t.elapsed() > SIGNAL_GRACE) {
             drain(&mut buffer, &mut c)?;
             break;
         }
