@@ -3,6 +3,7 @@
 //! `sample` services.
 
 pub mod bench;
+pub mod bench_ipc;
 pub mod buffer;
 pub mod service;
 

@@ -21,6 +21,29 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         slow_us: u64,
     },
+    /// Transitions/s from 1 and 2 publisher processes into replay (no loss), and the
+    /// latency of a 256-batch sample request.
+    BenchIpc {
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// Transitions per publisher.
+        #[arg(long, default_value_t = 1_000_000)]
+        count: u64,
+        #[arg(long)]
+        json: bool,
+    },
+    /// A helper process of bench-ipc.
+    #[command(hide = true)]
+    BenchIpcPeer {
+        #[command(flatten)]
+        config: ConfigArgs,
+        #[arg(long)]
+        role: String,
+        #[arg(long)]
+        count: u64,
+        #[arg(long)]
+        index: u32,
+    },
     /// Time in-process inserts and 256-batch samples of the FIFO buffer.
     BenchBuffer {
         #[arg(long, default_value_t = 1000)]
@@ -46,6 +69,42 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 "replay done"
             );
             println!("{json}");
+        }
+        Command::BenchIpc {
+            mut config,
+            count,
+            json,
+        } => {
+            config.set.push(format!(
+                "runtime.run_id=\"bench-ipc-{}\"",
+                std::process::id()
+            ));
+            let cfg = config.load()?;
+            let mut args = Vec::new();
+            if let Some(f) = &config.config {
+                args.extend(["--config".to_string(), f.display().to_string()]);
+            }
+            for s in &config.set {
+                args.extend(["--set".to_string(), s.clone()]);
+            }
+            let b = replay::bench_ipc::bench_ipc(&cfg, &args, count)?;
+            if json {
+                println!("{}", serde_json::to_string(&b)?);
+            } else {
+                println!(
+                    "1 publisher: {:.2e} transitions/s ({} lost); 2 publishers: {:.2e}/s ({} lost); sample of 256: p50 {:.1} us, p99 {:.1} us",
+                    b.one_publisher_per_s, b.one_publisher_lost, b.two_publishers_per_s, b.two_publishers_lost,
+                    b.sample_p50_us, b.sample_p99_us
+                );
+            }
+        }
+        Command::BenchIpcPeer {
+            config,
+            role,
+            count,
+            index,
+        } => {
+            replay::bench_ipc::bench_peer(&config.load()?, &role, count, index)?;
         }
         Command::BenchBuffer {
             capacity,

@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# Throughput study: env steps/s, learner steps/s, achieved gradient steps per episode and
+# policy lag for N = 1, 2, 4 actors in sync and async mode, each a real run through
+# deploy/local.sh. Writes docs/scaling.csv and docs/scaling.md (a table).
+#
+# Usage: deploy/scaling.sh [--config FILE] [--steps ENV_STEPS]   (defaults: Pick-and-Lift
+# EBE-AC, 6000 env steps per run)
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+config=$root/configs/pick-and-lift/ebe_ac.toml
+steps=6000
+while [[ $# -gt 0 ]]; do
+  case $1 in
+    --config) config=$2; shift 2 ;;
+    --steps) steps=$2; shift 2 ;;
+    *) echo "deploy/scaling.sh: unknown argument '$1'" >&2; exit 2 ;;
+  esac
+done
+csv=$root/docs/scaling.csv
+echo "mode,actors,env_steps,episodes,wall_s,env_steps_per_s,learner_steps_per_s,gradient_steps_per_episode,mean_policy_lag,max_policy_lag,published,replay_inserted" > "$csv"
+for mode in sync async; do
+  for n in 1 2 4; do
+    out=$("$root/deploy/local.sh" "$n" --config "$config" --set "train.total_env_steps=$steps" \
+      --set "runtime.mode=\"$mode\"" --set "train.eval_every=0" --set "train.eval_episodes=0" 2> /dev/null | tail -n 1)
+    dir=${out#results in }
+    python3 - "$dir" "$mode" "$n" >> "$csv" <<'PY'
+import json, sys
+d, mode, n = sys.argv[1:]
+l = json.load(open(f"{d}/counters/learner.json"))
+r = json.load(open(f"{d}/counters/replay.json"))
+w = l["wall_seconds"]
+print(f'{mode},{n},{l["env_steps"]},{l["episodes"]},{w:.1f},{l["env_steps"]/w:.0f},{l["learner_steps"]/w:.0f},'
+      f'{l["gradient_steps_per_episode"]:.1f},{l["mean_policy_lag"]:.2f},{l["max_policy_lag"]},{l["published"]},{r["inserted"]}')
+PY
+    echo "done: $mode N=$n" >&2
+  done
+done
+python3 - "$csv" > "$root/docs/scaling.md" <<'PY'
+import csv, sys
+rows = list(csv.DictReader(open(sys.argv[1])))
+cols = ["mode", "actors", "env_steps_per_s", "learner_steps_per_s", "gradient_steps_per_episode", "mean_policy_lag", "max_policy_lag", "episodes", "wall_s"]
+print("| " + " | ".join(cols) + " |")
+print("|" + "---|" * len(cols))
+for r in rows:
+    print("| " + " | ".join(r[c] for c in cols) + " |")
+PY
+cat "$root/docs/scaling.md"
