@@ -202,7 +202,8 @@ pub struct EpisodeSummary {
     pub epsilon: f64,
 }
 
-/// Plays one episode from reset `seed` with `agent`, handing each transition to `emit`.
+/// Plays one episode from reset `seed` with `agent`, handing each transition to `emit`
+/// (which may also update the agent, e.g. install newer weights mid-episode).
 /// `deterministic` evaluates the deployed policy instead of sampling.
 pub fn run_episode(
     env: &mut dyn Env,
@@ -211,7 +212,7 @@ pub fn run_episode(
     fraction: f64,
     deterministic: bool,
     ids: (u32, u32),
-    mut emit: impl FnMut(&Transition),
+    mut emit: impl FnMut(&Transition, &mut Agent),
 ) -> EpisodeSummary {
     let mut obs = env.reset(seed);
     agent.begin_episode(fraction);
@@ -246,7 +247,7 @@ pub fn run_episode(
         fill(&mut t.next_state, &s.obs.state);
         fill(&mut t.next_z, &s.obs.z);
         t.skill = *agent.skill();
-        emit(&t);
+        emit(&t, agent);
         summary.length += 1;
         summary.reward += s.reward as f64;
         for (acc, v) in summary.terms.iter_mut().zip(s.terms) {

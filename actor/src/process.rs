@@ -1,5 +1,6 @@
 //! `actor run`: one actor process. Steps its env with the pure-Rust policy on the newest
-//! weights (picked up at episode start), publishes every transition to replay in slices
+//! weights (picked up at episode start, or at every step with
+//! `runtime.mid_episode_weights`), publishes every transition to replay in slices
 //! and an episode summary to the learner, and in sync mode waits while its backlog of
 //! episodes the learner has not yet trained on exceeds `runtime.max_backlog`.
 
@@ -90,6 +91,28 @@ pub fn decode_weights(
     Ok(out)
 }
 
+/// Installs the newest weights waiting on `weights` (if their version is new).
+fn pick_up(
+    weights: &ipc::Subscriber<[f32], WeightsHeader>,
+    layouts: &[PolicyLayout],
+    agent: &mut Agent,
+    header: &mut Option<WeightsHeader>,
+    c: &mut ActorCounters,
+) -> anyhow::Result<()> {
+    while let Some(sample) = weights
+        .receive()
+        .map_err(|e| anyhow::anyhow!("receive weights: {e:?}"))?
+    {
+        let h = *sample.user_header();
+        if header.is_none_or(|old| old.version != h.version) {
+            agent.set_weights(h.version, decode_weights(&h, sample.payload(), layouts)?)?;
+            c.weight_updates += 1;
+        }
+        *header = Some(h);
+    }
+    Ok(())
+}
+
 /// Runs actor `actor` of the run of `cfg` until the learner's shutdown.
 pub fn run(cfg: &Config, actor: u32) -> anyhow::Result<ActorCounters> {
     ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
@@ -130,18 +153,7 @@ pub fn run(cfg: &Config, actor: u32) -> anyhow::Result<ActorCounters> {
         // The newest weights; in sync mode, wait until the learner has caught up.
         let since = Instant::now();
         loop {
-            while let Some(sample) = weights
-                .receive()
-                .map_err(|e| anyhow::anyhow!("receive weights: {e:?}"))?
-            {
-                let h = *sample.user_header();
-                if header.is_none_or(|old| old.version != h.version) {
-                    agent
-                        .set_weights(h.version, decode_weights(&h, sample.payload(), &layouts)?)?;
-                    c.weight_updates += 1;
-                }
-                header = Some(h);
-            }
+            pick_up(&weights, &layouts, &mut agent, &mut header, &mut c)?;
             while let Some(m) = control
                 .receive()
                 .map_err(|e| anyhow::anyhow!("receive control: {e:?}"))?
@@ -186,12 +198,28 @@ pub fn run(cfg: &Config, actor: u32) -> anyhow::Result<ActorCounters> {
             slice.clear();
         };
         let ids = (actor, episode as u32);
-        let summary = run_episode(env.as_mut(), &mut agent, seed, fraction, false, ids, |t| {
-            slice.push(*t);
-            if slice.len() == SLICE {
-                flush(&mut slice);
-            }
-        });
+        let mut mid_episode_error = None;
+        let summary = run_episode(
+            env.as_mut(),
+            &mut agent,
+            seed,
+            fraction,
+            false,
+            ids,
+            |t, agent| {
+                slice.push(*t);
+                if slice.len() == SLICE {
+                    flush(&mut slice);
+                }
+                if cfg.runtime.mid_episode_weights && mid_episode_error.is_none() {
+                    mid_episode_error =
+                        pick_up(&weights, &layouts, agent, &mut header, &mut c).err();
+                }
+            },
+        );
+        if let Some(e) = mid_episode_error {
+            return Err(e);
+        }
         flush(&mut slice);
         c.published += published;
         if outcome? == ipc::Sent::Stopped {

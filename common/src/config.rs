@@ -389,6 +389,8 @@ pub struct RuntimeConfig {
     pub actors: u32,
     /// Names the run's services and its directory; set by the launcher.
     pub run_id: String,
+    /// Actors also pick up new weights at every step, not only at episode start.
+    pub mid_episode_weights: bool,
     /// The iceoryx2 config file every process loads.
     pub iceoryx2_config: String,
     /// Seconds a process waits for a silent peer before it stops with an error.
@@ -402,6 +404,7 @@ impl Default for RuntimeConfig {
             max_backlog: 1,
             actors: 1,
             run_id: "default".to_string(),
+            mid_episode_weights: false,
             iceoryx2_config: "configs/iceoryx2.toml".to_string(),
             peer_timeout: 60.0,
         }

@@ -36,6 +36,8 @@ pub type Listener = iceoryx2::port::listener::Listener<Service>;
 pub type Notifier = iceoryx2::port::notifier::Notifier<Service>;
 pub type SampleClient =
     iceoryx2::port::client::Client<Service, SampleRequest, (), [Transition], ()>;
+pub type PendingSample =
+    iceoryx2::pending_response::PendingResponse<Service, SampleRequest, (), [Transition], ()>;
 pub type SampleServer =
     iceoryx2::port::server::Server<Service, SampleRequest, (), [Transition], ()>;
 
@@ -479,9 +481,39 @@ pub enum Sent {
     Stopped,
 }
 
-/// Publishes `items` as one slice, repeating the send until it reached `receivers`
-/// subscribers (the start-up race drops a send into a full buffer before the subscriber's
-/// first receive), or until `stop()` says the run is over. Fails after `deadline`.
+/// Repeats `send` (which returns how many subscribers it reached) until it reached
+/// `receivers` (the start-up race drops a send into a full buffer before the subscriber's
+/// first receive), or until `stop()` says the run is over; fails after `deadline`.
+fn send_until_delivered(
+    what: &str,
+    mut send: impl FnMut() -> Result<usize, IpcError>,
+    update_connections: impl Fn(),
+    receivers: usize,
+    deadline: Duration,
+    stop: &dyn Fn() -> bool,
+) -> Result<Sent, IpcError> {
+    let start = Instant::now();
+    loop {
+        let reached = send()?;
+        if reached >= receivers {
+            return Ok(Sent::Delivered);
+        }
+        if stop() {
+            return Ok(Sent::Stopped);
+        }
+        if start.elapsed() > deadline {
+            return Err(IpcError {
+                what: what.into(),
+                detail: format!("reached {reached} of {receivers} subscribers within {deadline:?}"),
+            });
+        }
+        update_connections();
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// Publishes `items` as one slice until it reached `receivers` subscribers (see
+/// [`send_until_delivered`]).
 pub fn publish_slice(
     publisher: &Publisher<[Transition]>,
     items: &[Transition],
@@ -489,29 +521,17 @@ pub fn publish_slice(
     deadline: Duration,
     stop: &dyn Fn() -> bool,
 ) -> Result<Sent, IpcError> {
-    let start = Instant::now();
-    loop {
+    let send = || {
         let sample = ipc!(publisher.loan_slice_uninit(items.len()), "loan transitions")?;
-        let sample = sample.write_from_slice(items);
-        let reached = ipc!(sample.send(), "send transitions")?;
-        if reached >= receivers {
-            return Ok(Sent::Delivered);
-        }
-        if stop() {
-            return Ok(Sent::Stopped);
-        }
-        if start.elapsed() > deadline {
-            return Err(IpcError {
-                what: "send transitions".into(),
-                detail: format!("reached {reached} of {receivers} subscribers within {deadline:?}"),
-            });
-        }
+        ipc!(sample.write_from_slice(items).send(), "send transitions")
+    };
+    let update = || {
         let _ = publisher.update_connections();
-        std::thread::sleep(Duration::from_millis(1));
-    }
+    };
+    send_until_delivered("send transitions", send, update, receivers, deadline, stop)
 }
 
-/// Sends one value, repeating until it reached `receivers` subscribers (as [`publish_slice`]).
+/// Sends one value until it reached `receivers` subscribers (see [`send_until_delivered`]).
 pub fn publish_copy<T: Copy + std::fmt::Debug + ZeroCopySend>(
     publisher: &Publisher<T>,
     value: T,
@@ -519,24 +539,11 @@ pub fn publish_copy<T: Copy + std::fmt::Debug + ZeroCopySend>(
     deadline: Duration,
     stop: &dyn Fn() -> bool,
 ) -> Result<Sent, IpcError> {
-    let start = Instant::now();
-    loop {
-        let reached = ipc!(publisher.send_copy(value), "send")?;
-        if reached >= receivers {
-            return Ok(Sent::Delivered);
-        }
-        if stop() {
-            return Ok(Sent::Stopped);
-        }
-        if start.elapsed() > deadline {
-            return Err(IpcError {
-                what: "send".into(),
-                detail: format!("reached {reached} of {receivers} subscribers within {deadline:?}"),
-            });
-        }
+    let send = || ipc!(publisher.send_copy(value), "send");
+    let update = || {
         let _ = publisher.update_connections();
-        std::thread::sleep(Duration::from_millis(1));
-    }
+    };
+    send_until_delivered("send", send, update, receivers, deadline, stop)
 }
 
 /// Removes the shared-memory resources of dead processes (e.g. after `kill -9`); returns

@@ -145,21 +145,23 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
                 lag_sum += lag;
                 c.max_policy_lag = c.max_policy_lag.max(lag);
                 let train = k + 1 == take;
+                let mut sampler = Sampler {
+                    client: &client,
+                    listener: &listener,
+                    wake_replay: &wake_replay,
+                    batch: cfg.algo.batch_size,
+                    timeout,
+                    min_inserted: published,
+                    remaining: cfg.algo.gradient_steps,
+                    pending: None,
+                };
                 trainer.episode_end(
                     msg.actor,
                     &EpisodeSummary::from(&msg),
                     replay_len,
                     train,
                     |batch| {
-                        request_batch(
-                            &client,
-                            &listener,
-                            &wake_replay,
-                            cfg.algo.batch_size,
-                            published,
-                            timeout,
-                            batch,
-                        )?;
+                        sampler.next(batch)?;
                         c.sampled += batch.len() as u64;
                         Ok(())
                     },
@@ -202,39 +204,66 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
     Ok((report, c))
 }
 
-/// Asks replay for one batch (after it holds `min_inserted` transitions) and waits for it.
-fn request_batch(
-    client: &ipc::SampleClient,
-    listener: &ipc::Listener,
-    wake_replay: &ipc::Notifier,
+/// Fetches the batches of one update block from replay, one request ahead: the next
+/// batch is asked for before the current one is trained on, so replay samples while the
+/// learner computes. Requests are served in order from replay's one seeded stream, so
+/// the batches are the same as without the overlap.
+struct Sampler<'a> {
+    client: &'a ipc::SampleClient,
+    listener: &'a ipc::Listener,
+    wake_replay: &'a ipc::Notifier,
     batch: usize,
-    min_inserted: u64,
     timeout: Duration,
-    out: &mut Vec<common::Transition>,
-) -> anyhow::Result<()> {
-    let request = ipc::SampleRequest {
-        batch: batch as u32,
-        _pad: 0,
-        min_inserted,
-    };
-    let pending = client
-        .send_copy(request)
-        .map_err(|e| anyhow::anyhow!("send sample request: {e:?}"))?;
-    let _ = wake_replay.notify();
-    let since = Instant::now();
-    loop {
-        if let Some(response) = pending
-            .receive()
-            .map_err(|e| anyhow::anyhow!("receive sample response: {e:?}"))?
-        {
-            out.clear();
-            out.extend_from_slice(response.payload());
-            return Ok(());
+    /// Replay must hold at least these (all published up to this episode end) first.
+    min_inserted: u64,
+    /// Batches of this block still to hand out, and the request in flight.
+    remaining: u32,
+    pending: Option<ipc::PendingSample>,
+}
+
+impl Sampler<'_> {
+    fn send(&mut self) -> anyhow::Result<()> {
+        let request = ipc::SampleRequest {
+            batch: self.batch as u32,
+            _pad: 0,
+            min_inserted: self.min_inserted,
+        };
+        let pending = self
+            .client
+            .send_copy(request)
+            .map_err(|e| anyhow::anyhow!("send sample request: {e:?}"))?;
+        let _ = self.wake_replay.notify();
+        self.pending = Some(pending);
+        Ok(())
+    }
+
+    /// The next batch of the block into `out`.
+    fn next(&mut self, out: &mut Vec<common::Transition>) -> anyhow::Result<()> {
+        if self.pending.is_none() {
+            self.send()?;
         }
-        anyhow::ensure!(
-            since.elapsed() < timeout,
-            "learner: no sample from replay for {timeout:?}"
-        );
-        ipc::wait(listener, Duration::from_millis(2));
+        let pending = self.pending.take().expect("a request in flight");
+        let since = Instant::now();
+        loop {
+            if let Some(response) = pending
+                .receive()
+                .map_err(|e| anyhow::anyhow!("receive sample response: {e:?}"))?
+            {
+                out.clear();
+                out.extend_from_slice(response.payload());
+                break;
+            }
+            anyhow::ensure!(
+                since.elapsed() < self.timeout,
+                "learner: no sample from replay for {:?}",
+                self.timeout
+            );
+            ipc::wait(self.listener, Duration::from_millis(2));
+        }
+        self.remaining = self.remaining.saturating_sub(1);
+        if self.remaining > 0 {
+            self.send()?;
+        }
+        Ok(())
     }
 }

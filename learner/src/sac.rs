@@ -26,6 +26,19 @@ pub struct SacStats {
     pub temperature: f64,
 }
 
+impl SacStats {
+    /// The named metrics of one SAC agent, in the updates.csv order.
+    pub fn named(&self) -> Vec<(&'static str, f64)> {
+        vec![
+            ("critic_loss", self.critic_loss),
+            ("actor_loss", self.actor_loss),
+            ("temperature", self.temperature),
+            ("mean_q", self.mean_q),
+            ("log_prob", self.log_prob),
+        ]
+    }
+}
+
 /// A method's own term in the policy objective (maximized with the Q value), per sample,
 /// with its partial derivatives in the pre-squash sample u ([B, A]) and in log N(u) ([B]).
 pub struct Bonus {

@@ -91,7 +91,7 @@ pub fn evaluate(
             1.0,
             true,
             (u32::MAX, e),
-            |_| {},
+            |_, _| {},
         );
         r.success_rate += s.success as u32 as f64;
         r.mean_return += s.reward;
@@ -307,7 +307,9 @@ impl Trainer {
             self.recent.pop_front();
         }
         let c = self.counters;
-        if self.cfg.train.eval_every > 0 && c.episodes % self.cfg.train.eval_every as u64 == 0 {
+        if self.cfg.train.eval_every > 0
+            && c.episodes.is_multiple_of(self.cfg.train.eval_every as u64)
+        {
             let e = self.evaluate()?;
             tracing::info!(
                 episode = c.episodes,
@@ -317,7 +319,7 @@ impl Trainer {
                 "evaluation"
             );
         }
-        if c.episodes % 50 == 0 {
+        if c.episodes.is_multiple_of(50) {
             self.episodes_csv.flush()?;
             let (ret, success) = self.recent_means();
             tracing::info!(
@@ -415,7 +417,7 @@ pub fn train_local(cfg: &Config, run_dir: &Path) -> anyhow::Result<TrainReport> 
             trainer.fraction(),
             false,
             (0, episode as u32),
-            |t| {
+            |t, _| {
                 replay.push(*t);
             },
         );

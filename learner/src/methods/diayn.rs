@@ -123,15 +123,12 @@ impl Learner for Diayn {
         let reward = self.skills.reward(b, &r_d);
         let s = self.agent.step(&x, &b.a, &reward, &b.not_done, &x2);
         let disc_loss = self.skills.update(b);
-        vec![
-            ("critic_loss", s.critic_loss),
-            ("actor_loss", s.actor_loss),
-            ("temperature", s.temperature),
-            ("mean_q", s.mean_q),
-            ("log_prob", s.log_prob),
+        let mut stats = s.named();
+        stats.extend([
             ("disc_loss", disc_loss),
             ("diayn_reward", r_d.mean(tch::Kind::Float).double_value(&[])),
-        ]
+        ]);
+        stats
     }
 
     fn policies(&self) -> Vec<ExportedPolicy> {

@@ -43,14 +43,9 @@ impl Sac {
 impl Learner for Sac {
     fn update(&mut self, b: &Batch) -> Stats {
         let (x, x2) = self.inputs(b);
-        let s = self.agent.step(&x, &b.a, &b.reward, &b.not_done, &x2);
-        vec![
-            ("critic_loss", s.critic_loss),
-            ("actor_loss", s.actor_loss),
-            ("temperature", s.temperature),
-            ("mean_q", s.mean_q),
-            ("log_prob", s.log_prob),
-        ]
+        self.agent
+            .step(&x, &b.a, &b.reward, &b.not_done, &x2)
+            .named()
     }
 
     fn policies(&self) -> Vec<ExportedPolicy> {
