@@ -30,6 +30,12 @@ torch_dir=$(ls -d "$venv"/lib/python3*/site-packages/torch | head -n 1)
 [ -f "$torch_dir/lib/libtorch_cpu.so" ] || { log "no libtorch_cpu.so in $torch_dir: remove $venv and retry"; exit 1; }
 ln -sfn "$torch_dir" "$root/.libtorch"
 
+# Charts need a TrueType font (plotters via ab_glyph): Debian's DejaVu Sans.
+if [ ! -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] && command -v apt-get >/dev/null; then
+  log "installing fonts-dejavu-core (for the PNG charts)"
+  (apt-get update -qq && apt-get install -y -qq fonts-dejavu-core) >/dev/null 2>&1 || log "could not install fonts-dejavu-core: charts will fail"
+fi
+
 log "building the workspace (release)"
 cd "$root"
 cargo build --release --workspace --locked

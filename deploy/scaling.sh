@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Throughput study: env steps/s, learner steps/s, achieved gradient steps per episode and
 # policy lag for N = 1, 2, 4 actors in sync and async mode, each a real run through
-# deploy/local.sh. Writes docs/scaling.csv and docs/scaling.md (a table).
+# deploy/local.sh. Writes docs/scaling.csv, docs/scaling.md (a table) and docs/scaling.png.
 #
 # Usage: deploy/scaling.sh [--config FILE] [--steps ENV_STEPS]   (defaults: Pick-and-Lift
 # EBE-AC, 6000 env steps per run)
@@ -44,4 +44,5 @@ print("|" + "---|" * len(cols))
 for r in rows:
     print("| " + " | ".join(r[c] for c in cols) + " |")
 PY
+"$root/target/release/learner" plot-scaling "$csv" --out "$root/docs/scaling.png"
 cat "$root/docs/scaling.md"

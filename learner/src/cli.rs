@@ -54,6 +54,13 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Plot the scaling study (docs/scaling.csv of deploy/scaling.sh) as a PNG.
+    PlotScaling {
+        #[arg(default_value = "docs/scaling.csv")]
+        csv: PathBuf,
+        #[arg(long, default_value = "docs/scaling.png")]
+        out: PathBuf,
+    },
     /// Check a config (with its --set overrides) and print it resolved; exit 2 if bad.
     Check {
         #[command(flatten)]
@@ -124,6 +131,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             cfg.algo.method = method;
             let report = crate::bench::bench_update(&cfg, steps, warmup);
             print(&report, json)?;
+        }
+        Command::PlotScaling { csv, out } => {
+            crate::plot::scaling(&csv, &out)?;
+            println!("{}", out.display());
         }
         Command::Check { config } => {
             print!("{}", config.load()?.to_toml());

@@ -12,6 +12,7 @@ pub mod methods;
 pub mod metrics;
 pub mod nets;
 pub mod optim;
+pub mod plot;
 pub mod runtime;
 pub mod sac;
 pub mod torch_check;
