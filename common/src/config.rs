@@ -604,6 +604,29 @@ impl Config {
             self.train.eval_every == 0 || self.train.eval_episodes >= 1,
             "train.eval_episodes",
             "an integer >= 1 when train.eval_every > 0",
+        )?;
+        let r = &self.runtime;
+        let max_actors = crate::ipc::MAX_ACTORS as u32;
+        check(
+            (1..=max_actors).contains(&r.actors),
+            "runtime.actors",
+            &format!("an integer in 1..={max_actors}"),
+        )?;
+        let name_ok = |c: char| c.is_ascii_alphanumeric() || "-_.".contains(c);
+        check(
+            !r.run_id.is_empty() && r.run_id.chars().all(name_ok),
+            "runtime.run_id",
+            "a non-empty name of letters, digits, '-', '_' or '.'",
+        )?;
+        check(
+            r.peer_timeout > 0.0 && r.peer_timeout.is_finite(),
+            "runtime.peer_timeout",
+            "a positive number of seconds",
+        )?;
+        check(
+            self.algo.batch_size <= crate::ipc::MAX_BATCH,
+            "algo.batch_size",
+            &format!("at most {} (one sample response)", crate::ipc::MAX_BATCH),
         )
     }
 
@@ -762,6 +785,15 @@ mod tests {
         ] {
             let msg = Config::load(None, &[set.into()]).unwrap_err().to_string();
             assert!(msg.contains(key) && msg.contains(want), "{set}: {msg}");
+        }
+        for (set, key) in [
+            ("runtime.actors=0", "runtime.actors"),
+            ("runtime.actors=33", "runtime.actors"),
+            ("runtime.run_id=\"a/b\"", "runtime.run_id"),
+            ("runtime.mode=\"fast\"", "runtime.mode"),
+        ] {
+            let msg = Config::load(None, &[set.into()]).unwrap_err().to_string();
+            assert!(msg.contains(key), "{set}: {msg}");
         }
         let c = Config::load(None, &["ebe.w_z=0".into(), "ebe.epsilon=[0.1, 0.2]".into()]).unwrap();
         assert_eq!(c.ebe.w_z, TemperatureSetting::Fixed(0.0));

@@ -24,8 +24,6 @@ use std::time::{Duration, Instant};
 pub const MAX_ACTORS: usize = 32;
 /// Transitions per published slice.
 pub const SLICE: usize = 64;
-/// Most policy weights (f32) a weights message carries (all policies of a method).
-pub const MAX_WEIGHTS: usize = 1 << 20;
 /// Most transitions one sample response carries.
 pub const MAX_BATCH: usize = 4096;
 

@@ -146,8 +146,8 @@ impl GaussianPolicy {
     }
 
     /// A reparameterized sample for each row of `x`, with standard normal noise from
-    /// `noise` (our own seeded stream rather than libtorch's global generator, so a
-    /// learner's draws do not depend on what else runs in the process).
+    /// `noise`, through autograd: the readable reference that `tests/gradients.rs` checks
+    /// the hand-written passes of [`crate::sac`] against (training uses those).
     pub fn sample(&self, x: &Tensor, noise: &mut Rng) -> PolicySample {
         let (mean, log_std) = self.distribution(x);
         let eps = standard_normal(noise, &mean.size());
@@ -162,11 +162,6 @@ impl GaussianPolicy {
             log_prob,
             gaussian_log_prob,
         }
-    }
-
-    /// The deterministic action tanh(mean).
-    pub fn mean_action(&self, x: &Tensor) -> Tensor {
-        self.distribution(x).0.tanh()
     }
 }
 

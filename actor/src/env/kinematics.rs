@@ -8,7 +8,7 @@
 //! table); `physical_parameters.yaml` lists the same points in the URDF link frames,
 //! e.g. upper arm (-0.11365, 0, 0.1157) = (0.13 - 0.24365, 0, 0.1157).
 
-use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
 use std::f64::consts::{FRAC_PI_2, PI};
 
 /// Standard DH parameters of the UR3, m and rad.
@@ -160,11 +160,6 @@ pub fn dls_velocities(q: &[f64; 6], twist: &Vector6<f64>, lambda: f64) -> Vector
     let jjt = j * j.transpose() + Matrix6::identity() * (lambda * lambda);
     let y = jjt.lu().solve(twist).unwrap_or_else(Vector6::zeros);
     j.transpose() * y
-}
-
-/// A point given in DH frame `i` of configuration `q`, in world coordinates.
-pub fn point_in_frame(q: &[f64; 6], i: usize, p: [f64; 3]) -> Point3<f64> {
-    frames(q)[i] * Point3::new(p[0], p[1], p[2])
 }
 
 #[cfg(test)]
