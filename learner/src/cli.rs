@@ -54,6 +54,20 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Charts of runs (like the paper's Figures 2, 6, 7): success rate, return, episode
+    /// length, reaching / grasping / moving rewards against episodes; one curve per method
+    /// with the spread across seeds.
+    Plot {
+        /// Run directories (runs/<run-id>).
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        /// Where the PNGs go.
+        #[arg(long, default_value = "plots")]
+        out: PathBuf,
+        /// Moving-average window, episodes.
+        #[arg(long, default_value_t = 20)]
+        window: usize,
+    },
     /// Plot the scaling study (docs/scaling.csv of deploy/scaling.sh) as a PNG.
     PlotScaling {
         #[arg(default_value = "docs/scaling.csv")]
@@ -131,6 +145,11 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             cfg.algo.method = method;
             let report = crate::bench::bench_update(&cfg, steps, warmup);
             print(&report, json)?;
+        }
+        Command::Plot { runs, out, window } => {
+            for f in crate::plot::runs(&runs, &out, window.max(1))? {
+                println!("{}", f.display());
+            }
         }
         Command::PlotScaling { csv, out } => {
             crate::plot::scaling(&csv, &out)?;

@@ -61,6 +61,18 @@ fn train_local_then_eval_the_checkpoint() {
     let eval: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
     assert!(eval["mean_return"].as_f64().unwrap() < 0.0 && eval["success_rate"].is_number());
 
+    // Charts of the run (twice: two runs of one method are one curve with a spread).
+    let plots = runs.join("plots");
+    let mut c = bin("learner");
+    c.arg("plot").arg(&dir).arg(&dir).arg("--out").arg(&plots);
+    let out = run(c, LIMIT);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    for f in ["curves.png", "terms.png"] {
+        let bytes = std::fs::read(plots.join(f)).expect(f);
+        assert_eq!(&bytes[1..4], b"PNG");
+        assert!(bytes.len() > 10_000, "{f} has content");
+    }
+
     // The same run id again: refused, and the first run's files are untouched.
     let before = std::fs::read(dir.join("episodes.csv")).unwrap();
     let out = train(&runs, "r1", &[]);
