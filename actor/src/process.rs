@@ -250,3 +250,34 @@ pub fn run(cfg: &Config, actor: u32) -> anyhow::Result<ActorCounters> {
     }
     Ok(c)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weights_of_another_layout_are_refused() {
+        let cfg = Config::default();
+        let lift = env::make(common::Task::PickAndLift, &cfg.env);
+        let drag = env::make(common::Task::PickAndDrag, &cfg.env);
+        let (mine, theirs) = (layouts(&cfg, lift.spec()), layouts(&cfg, drag.spec()));
+        let mut header = WeightsHeader {
+            policies: 1,
+            ..Default::default()
+        };
+        header.layout_hashes[0] = theirs[0].hash();
+        header.lengths[0] = theirs[0].param_count() as u64;
+        let payload = vec![0.0; theirs[0].param_count()];
+        let err = decode_weights(&header, &payload, &mine)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("layout hash"), "{err}");
+        // The right layout decodes.
+        header.layout_hashes[0] = mine[0].hash();
+        header.lengths[0] = mine[0].param_count() as u64;
+        let ok = decode_weights(&header, &vec![0.0; mine[0].param_count()], &mine).unwrap();
+        assert_eq!(ok[0].weights.len(), mine[0].param_count());
+        // A truncated message is refused too.
+        assert!(decode_weights(&header, &[0.0; 3], &mine).is_err());
+    }
+}

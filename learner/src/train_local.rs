@@ -140,6 +140,36 @@ fn fmt(x: f64) -> String {
     format!("{x:.6}")
 }
 
+/// The network a learner statistic belongs to (for error messages).
+fn network_of(stat: &str) -> &'static str {
+    let z = stat.ends_with("_z");
+    match stat.trim_end_matches("_z") {
+        "critic_loss" | "mean_q" => {
+            if z {
+                "the critic Q_z"
+            } else {
+                "the critic Q_s"
+            }
+        }
+        "actor_loss" | "log_prob" | "mi" => {
+            if z {
+                "the policy pi_z"
+            } else {
+                "the policy pi_s"
+            }
+        }
+        "temperature" => {
+            if z {
+                "the temperature w_z"
+            } else {
+                "the temperature w_s"
+            }
+        }
+        "disc_loss" | "diayn_reward" => "the DIAYN discriminator",
+        _ => "the learner",
+    }
+}
+
 /// The learner side of a run, whatever feeds it: the gradient steps after each episode
 /// end, the metrics, the evaluations and the final checkpoint. `train_local` feeds it from
 /// an in-process env and replay buffer, the distributed learner from the IPC services.
@@ -251,21 +281,29 @@ impl Trainer {
                 let stats = self.learner.update(&Batch::new(&self.batch, &self.dims));
                 if let Some((name, v)) = stats.iter().find(|(_, v)| !v.is_finite()) {
                     anyhow::bail!(
-                        "non-finite {name} = {v} at learner step {}: stopping, nothing is broadcast",
+                        "non-finite {name} = {v} ({}) at learner step {}: stopping, nothing is broadcast",
+                        network_of(name),
                         c.learner_steps
                     );
                 }
                 self.means.add(&stats);
                 c.learner_steps += 1;
             }
-            anyhow::ensure!(
-                self.learner
-                    .policies()
-                    .iter()
-                    .all(|p| p.weights.iter().all(|w| w.is_finite())),
-                "non-finite policy weights after learner step {}: nothing is broadcast",
-                c.learner_steps
-            );
+            let policies = self.learner.policies();
+            if let Some(i) = policies
+                .iter()
+                .position(|p| p.weights.iter().any(|w| !w.is_finite()))
+            {
+                let name = if policies.len() > 1 {
+                    ["pi_s", "pi_z"][i.min(1)]
+                } else {
+                    "the policy"
+                };
+                anyhow::bail!(
+                    "non-finite weights of {name} after learner step {}: stopping, nothing is broadcast",
+                    c.learner_steps
+                );
+            }
             c.weight_version += 1;
             self.learner_time += t0.elapsed().as_secs_f64();
             if self.updates_csv.is_none() {

@@ -153,3 +153,23 @@ fn learner_runs_on_the_bootstrapped_libtorch() {
     let v = json(&stdout);
     assert!(v["matmul_error"].as_f64().unwrap() < 1e-4, "{v}");
 }
+
+#[test]
+fn the_launcher_refuses_bad_input_before_starting_anything() {
+    let root = tests::workspace_root();
+    for args in [
+        vec!["0"],
+        vec!["1", "--set", "ebe.epsilon=2"],
+        vec!["1", "--bogus"],
+    ] {
+        let mut c = std::process::Command::new(root.join("deploy/local.sh"));
+        c.args(&args).current_dir(&root);
+        let out = run(c, LIMIT);
+        let (_, stderr) = texts(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(
+            !stderr.contains("started"),
+            "{args:?}: nothing started: {stderr}"
+        );
+    }
+}

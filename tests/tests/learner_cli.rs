@@ -143,3 +143,27 @@ fn bench_update_prints_json() {
     assert!(v["us_per_step"].as_f64().unwrap() > 0.0);
     assert_eq!(v["batch"], 256);
 }
+
+#[test]
+fn non_finite_training_stops_and_broadcasts_nothing() {
+    // An absurd learning rate blows the networks up within a few steps.
+    let runs = runs_dir("nan");
+    let out = train(&runs, "nan", &["--set", "algo.lr=1e30"]);
+    let (_, stderr) = texts(&out);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("non-finite") && stderr.contains("nothing is broadcast"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("the critic")
+            || stderr.contains("the policy")
+            || stderr.contains("weights of"),
+        "names the network: {stderr}"
+    );
+    assert!(
+        !runs.join("nan/checkpoint.safetensors").exists(),
+        "no checkpoint of broken weights"
+    );
+    std::fs::remove_dir_all(&runs).ok();
+}
