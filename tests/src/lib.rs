@@ -108,7 +108,6 @@ impl Cluster {
     ) -> Cluster {
         let id = unique(tag);
         let base = std::env::temp_dir().join(format!("cluster-{id}"));
-        let runs_dir = base.join("runs");
         let iox_root = base.join("iox");
         std::fs::create_dir_all(&iox_root).unwrap();
         let shm_prefix = format!("ebt{id}_");
@@ -120,14 +119,54 @@ impl Cluster {
                 "root-path = \"/tmp/iceoryx2/\"",
                 &format!("root-path = \"{}/\"", iox_root.display()),
             );
+        std::fs::write(base.join("iceoryx2.toml"), cfg).unwrap();
+        Self::launch(
+            &id,
+            &base,
+            shm_prefix,
+            iox_root,
+            config,
+            sets,
+            actors,
+            replay_args,
+        )
+    }
+
+    /// Another run in the same iceoryx2 domain (config, prefix, root) as `self`.
+    pub fn next_in_domain(&self, tag: &str, config: &str, sets: &[&str], actors: u32) -> Cluster {
+        let id = unique(tag);
+        let base = self.runs_dir.parent().expect("cluster base").to_path_buf();
+        Self::launch(
+            &id,
+            &base,
+            self.shm_prefix.clone(),
+            self.iox_root.clone(),
+            config,
+            sets,
+            actors,
+            &[],
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn launch(
+        id: &str,
+        base: &std::path::Path,
+        shm_prefix: String,
+        iox_root: PathBuf,
+        config: &str,
+        sets: &[&str],
+        actors: u32,
+        replay_args: &[&str],
+    ) -> Cluster {
+        let runs_dir = base.join("runs");
         let iox_cfg = base.join("iceoryx2.toml");
-        std::fs::write(&iox_cfg, cfg).unwrap();
         let mut all: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
         all.push(format!("runtime.run_id=\"{id}\""));
         all.push(format!("runtime.actors={actors}"));
         all.push(format!("train.runs_dir=\"{}\"", runs_dir.display()));
         all.push(format!("runtime.iceoryx2_config=\"{}\"", iox_cfg.display()));
-        let run_dir = runs_dir.join(&id);
+        let run_dir = runs_dir.join(id);
         let logs = run_dir.join("logs");
         std::fs::create_dir_all(&logs).unwrap();
         let mut c = Cluster {
@@ -159,6 +198,15 @@ impl Cluster {
             c.children.push(spawn(&format!("actor-{a}"), "actor", args));
         }
         c
+    }
+
+    /// Kills every process with SIGKILL (no cleanup of their own) and reaps them.
+    pub fn kill_hard(&mut self) {
+        for (_, child) in self.children.iter_mut() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+        self.children.clear();
     }
 
     /// Waits for every process (killing all after `timeout`); returns each exit code.

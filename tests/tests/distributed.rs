@@ -180,3 +180,26 @@ fn lockstep_run_reproduces_train_local() {
         "same weights, optimizer state and counters"
     );
 }
+
+#[test]
+fn after_kill_9_of_everything_the_next_run_cleans_up_and_starts() {
+    let long = ["train.total_env_steps=1000000", "algo.gradient_steps=10"];
+    let mut dead = Cluster::start("kill", "configs/pendulum/sac.toml", &long, 1, &[]);
+    // Let it get going, then kill every process with SIGKILL.
+    std::thread::sleep(Duration::from_secs(3));
+    dead.kill_hard();
+    assert!(
+        !dead.leftover_shm().is_empty(),
+        "a killed run leaves shared memory behind"
+    );
+    // A new run in the same iceoryx2 domain cleans the dead nodes' resources and runs.
+    let sets = [
+        "train.total_env_steps=1200",
+        "algo.gradient_steps=20",
+        "train.eval_episodes=1",
+    ];
+    let mut next = dead.next_in_domain("after", "configs/pendulum/sac.toml", &sets, 1);
+    all_ok(&mut next);
+    let (actor, replay) = (next.counters("actor-0"), next.counters("replay"));
+    assert_eq!(u(&actor, "published"), u(&replay, "inserted"));
+}
