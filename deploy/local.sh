@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The main job: a distributed run on this machine. Sets up and builds if needed
 # (deploy/bootstrap.sh), then starts the replay process, the learner and N actors (their
-# seeds derive from the config's master seed and their index), shows the learner's
-# progress, and stops everything cleanly at the end of the run or on Ctrl-C. Exits
+# seeds derive from the config's master seed and their index), shows a live progress
+# bar on a terminal (the learner's log otherwise), and stops everything cleanly at the end of the run or on Ctrl-C. Exits
 # non-zero if any process failed (130 after Ctrl-C). Results: runs/<run-id>/ (config, CSVs, checkpoint,
 # counters/, logs/).
 #
@@ -54,7 +54,12 @@ for ((i = 0; i < actors; i++)); do
   start "actor-$i" "$bin/actor" run "${common[@]}" --actor "$i"
 done
 echo "run $run_id: replay, learner and $actors actor(s) started; logs in $run_dir/logs" >&2
-tail -n +1 -F "$run_dir/logs/learner.log" 2> /dev/null &
+# Progress: a live bar on a terminal, the learner's log otherwise.
+if [[ -t 2 ]]; then
+  "$bin/learner" progress "$run_dir" --pid "${pids[1]}" &
+else
+  tail -n +1 -F "$run_dir/logs/learner.log" 2> /dev/null &
+fi
 tail_pid=$!
 
 stop_all() {

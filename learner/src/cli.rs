@@ -68,6 +68,14 @@ pub enum Command {
         #[arg(long, default_value_t = 20)]
         window: usize,
     },
+    /// A live progress bar of a run (from its progress.json) until it ends.
+    Progress {
+        /// runs/<run-id>
+        run_dir: PathBuf,
+        /// Stop when this process (the learner) exits.
+        #[arg(long)]
+        pid: Option<u32>,
+    },
     /// Plot the scaling study (docs/scaling.csv of deploy/scaling.sh) as a PNG.
     PlotScaling {
         #[arg(default_value = "docs/scaling.csv")]
@@ -151,6 +159,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 println!("{}", f.display());
             }
         }
+        Command::Progress { run_dir, pid } => crate::progress::watch(&run_dir, pid)?,
         Command::PlotScaling { csv, out } => {
             crate::plot::scaling(&csv, &out)?;
             println!("{}", out.display());

@@ -13,6 +13,7 @@ pub mod metrics;
 pub mod nets;
 pub mod optim;
 pub mod plot;
+pub mod progress;
 pub mod runtime;
 pub mod sac;
 pub mod torch_check;

@@ -14,7 +14,7 @@ use anyhow::Context;
 use common::{seeds, Config, Transition};
 use replay::ReplayBuffer;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// How the deployed policy did over evaluation episodes.
 #[derive(Clone, Debug, Default, serde::Serialize)]
@@ -188,6 +188,23 @@ pub struct Trainer {
     batch: Vec<Transition>,
     start: Instant,
     learner_time: f64,
+    last_progress: Instant,
+}
+
+/// What `progress.json` in a run directory says (rewritten about once a second), for
+/// `learner progress` and anyone watching a run.
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct Progress {
+    pub env_steps: u64,
+    pub total_env_steps: u64,
+    pub episodes: u64,
+    pub learner_steps: u64,
+    pub weight_version: u64,
+    /// Mean return and success rate of the last 20 episodes.
+    pub recent_return: f64,
+    pub recent_success: f64,
+    pub elapsed_s: f64,
+    pub done: bool,
 }
 
 impl Trainer {
@@ -234,6 +251,7 @@ impl Trainer {
             batch: Vec::with_capacity(cfg.algo.batch_size),
             start: Instant::now(),
             learner_time: 0.0,
+            last_progress: Instant::now(),
         })
     }
 
@@ -344,6 +362,9 @@ impl Trainer {
         if self.recent.len() > 20 {
             self.recent.pop_front();
         }
+        if self.last_progress.elapsed() > Duration::from_secs(1) {
+            self.write_progress(false)?;
+        }
         let c = self.counters;
         if self.cfg.train.eval_every > 0
             && c.episodes.is_multiple_of(self.cfg.train.eval_every as u64)
@@ -370,6 +391,28 @@ impl Trainer {
             );
         }
         Ok(update)
+    }
+
+    /// Rewrites `progress.json` (atomically: tmp file, then rename).
+    fn write_progress(&mut self, done: bool) -> anyhow::Result<()> {
+        let c = self.counters;
+        let (recent_return, recent_success) = self.recent_means();
+        let p = Progress {
+            env_steps: c.env_steps,
+            total_env_steps: self.cfg.train.total_env_steps,
+            episodes: c.episodes,
+            learner_steps: c.learner_steps,
+            weight_version: c.weight_version,
+            recent_return,
+            recent_success,
+            elapsed_s: self.start.elapsed().as_secs_f64(),
+            done,
+        };
+        let tmp = self.run_dir.join("progress.json.tmp");
+        std::fs::write(&tmp, serde_json::to_string(&p)?)?;
+        std::fs::rename(&tmp, self.run_dir.join("progress.json"))?;
+        self.last_progress = Instant::now();
+        Ok(())
     }
 
     fn recent_means(&self) -> (f64, f64) {
@@ -408,6 +451,7 @@ impl Trainer {
         };
         self.eval_csv.flush()?;
         let c = self.counters;
+        self.write_progress(true)?;
         checkpoint::save(
             &self.run_dir.join("checkpoint.safetensors"),
             self.learner.as_ref(),
