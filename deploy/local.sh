@@ -3,10 +3,11 @@
 # (deploy/bootstrap.sh), then starts the replay process, the learner and N actors (their
 # seeds derive from the config's master seed and their index), shows a live progress
 # bar on a terminal (the learner's log otherwise), and stops everything cleanly at the end of the run or on Ctrl-C. Exits
-# non-zero if any process failed (130 after Ctrl-C). Results: runs/<run-id>/ (config, CSVs, checkpoint,
+# non-zero if any process failed (130 after Ctrl-C). A dead actor is restarted; a dead
+# replay or learner stops the run, naming it. Results: runs/<run-id>/ (config, CSVs, checkpoint,
 # counters/, logs/).
 #
-# Usage: deploy/local.sh [N] [--config FILE] [--set section.key=value ...]
+# Usage: deploy/local.sh [N] [--config FILE] [--set section.key=value ...] [--run-id ID]
 #   N actors (default 1); default config configs/pick-and-lift/ebe_ac.toml, shortened to
 #   50,000 env steps (override with --set train.total_env_steps=...).
 set -euo pipefail
@@ -14,6 +15,7 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 actors=1
 config=$root/configs/pick-and-lift/ebe_ac.toml
 sets=(--set train.total_env_steps=50000)
+run_id=
 if [[ $# -gt 0 && $1 =~ ^[0-9]+$ ]]; then
   actors=$1
   shift
@@ -22,6 +24,7 @@ while [[ $# -gt 0 ]]; do
   case $1 in
     --config) config=${2:?--config needs a file}; shift 2 ;;
     --set) sets+=(--set "${2:?--set needs KEY=VALUE}"); shift 2 ;;
+    --run-id) run_id=${2:?--run-id needs a name}; shift 2 ;;
     -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
     *) echo "deploy/local.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
@@ -30,7 +33,7 @@ done
 "$root/deploy/bootstrap.sh"
 bin=$root/target/release
 name=$(basename "$(dirname "$config")")-$(basename "$config" .toml)
-run_id=$name-$(date +%Y%m%d-%H%M%S)
+run_id=${run_id:-$name-$(date +%Y%m%d-%H%M%S)}
 run_dir=$root/runs/$run_id
 common=(--config "$config" "${sets[@]}"
   --set "runtime.run_id=\"$run_id\"" --set "runtime.actors=$actors"
@@ -42,16 +45,20 @@ mkdir -p "$run_dir/logs"
 cd "$root"
 names=()
 pids=()
-start() { # name, command...
-  local name=$1; shift
-  "$@" > "$run_dir/logs/$name.out" 2> "$run_dir/logs/$name.log" &
-  names+=("$name")
-  pids+=($!)
+gens=()
+start() { # slot name generation command...
+  local slot=$1 name=$2 gen=$3; shift 3
+  local log=$name
+  [[ $gen != 0 ]] && log=$name.g$gen
+  "$@" > "$run_dir/logs/$log.out" 2> "$run_dir/logs/$log.log" &
+  names[$slot]=$name
+  pids[$slot]=$!
+  gens[$slot]=$gen
 }
-start replay "$bin/replay" run "${common[@]}"
-start learner "$bin/learner" run "${common[@]}" --json
+start 0 replay 0 "$bin/replay" run "${common[@]}"
+start 1 learner 0 "$bin/learner" run "${common[@]}" --json
 for ((i = 0; i < actors; i++)); do
-  start "actor-$i" "$bin/actor" run "${common[@]}" --actor "$i"
+  start $((i + 2)) "actor-$i" 0 "$bin/actor" run "${common[@]}" --actor "$i"
 done
 echo "run $run_id: replay, learner and $actors actor(s) started; logs in $run_dir/logs" >&2
 # Progress: a live bar on a terminal, the learner's log otherwise.
@@ -62,37 +69,62 @@ else
 fi
 tail_pid=$!
 
+stopping=0
 stop_all() {
-  for pid in "${pids[@]}"; do kill -TERM "$pid" 2> /dev/null || true; done
+  stopping=1
+  for pid in "${pids[@]}"; do [[ $pid != 0 ]] && kill -TERM "$pid" 2> /dev/null || true; done
 }
 interrupted=0
 trap 'echo "stopping: the learner saves the run as it stands" >&2; interrupted=1; stop_all' INT TERM
 
-# Wait for the learner (it shuts the run down); if another process dies first, stop all.
+# Supervise until the learner ends the run: a dead actor is restarted (a new generation
+# with fresh seed streams; its unfinished episode never reached replay); a dead replay
+# stops the run.
 failed=0
+max_restarts=5
 learner_pid=${pids[1]}
 while kill -0 "$learner_pid" 2> /dev/null; do
   for k in "${!pids[@]}"; do
     pid=${pids[$k]}
-    if ! kill -0 "$pid" 2> /dev/null && [[ $pid != "$learner_pid" ]]; then
-      if ! wait "$pid"; then
-        echo "${names[$k]} died: see $run_dir/logs/${names[$k]}.log; stopping the run" >&2
-        failed=1
-        stop_all
-      fi
-      pids[$k]=0
+    [[ $pid == 0 || $k == 1 ]] && continue
+    kill -0 "$pid" 2> /dev/null && continue
+    status=0
+    wait "$pid" || status=$?
+    pids[$k]=0
+    [[ $status == 0 || $stopping == 1 ]] && continue
+    name=${names[$k]}
+    if [[ $name == actor-* && ${gens[$k]} -lt $max_restarts ]]; then
+      gen=$((gens[$k] + 1))
+      echo "$name died (exit $status): restarting it (generation $gen)" >&2
+      start "$k" "$name" "$gen" "$bin/actor" run "${common[@]}" --actor "${name#actor-}" --generation "$gen"
+    else
+      echo "$name died (exit $status): see $run_dir/logs/$name.log; stopping the run" >&2
+      failed=1
+      stop_all
     fi
   done
-  sleep 1
+  sleep 0.5
 done
+status=0
+wait "$learner_pid" || status=$?
+pids[1]=0
+if [[ $status != 0 && $stopping == 0 ]]; then
+  echo "learner died (exit $status): see $run_dir/logs/learner.log; stopping the run" >&2
+  failed=1
+  stop_all
+fi
 # The others exit on the learner's shutdown; give them a moment, then make sure.
 for k in "${!pids[@]}"; do
   pid=${pids[$k]}
   [[ $pid == 0 ]] && continue
-  for _ in $(seq 50); do kill -0 "$pid" 2> /dev/null || break; sleep 0.2; done
+  for _ in $(seq 25); do kill -0 "$pid" 2> /dev/null || break; sleep 0.2; done
   kill -TERM "$pid" 2> /dev/null || true
-  if ! wait "$pid"; then
-    echo "${names[$k]} failed: see $run_dir/logs/${names[$k]}.log" >&2
+  for _ in $(seq 15); do kill -0 "$pid" 2> /dev/null || break; sleep 0.2; done
+  kill -KILL "$pid" 2> /dev/null || true
+  status=0
+  wait "$pid" || status=$?
+  if [[ $status != 0 && $failed == 0 && $interrupted == 0 ]]; then
+    echo "${names[$k]} failed (exit $status): see $run_dir/logs/${names[$k]}.log" >&2
     failed=1
   fi
 done

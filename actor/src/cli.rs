@@ -53,6 +53,9 @@ pub enum Command {
         /// This actor's index (0-based; its seeds derive from it).
         #[arg(long, default_value_t = 0)]
         actor: u32,
+        /// How often this actor was restarted (the launcher counts; fresh seed streams).
+        #[arg(long, default_value_t = 0)]
+        generation: u32,
     },
     /// Run the scripted expert and report its success rate and returns.
     Expert {
@@ -99,7 +102,11 @@ fn ur3_task(cfg: &Config) -> anyhow::Result<Task> {
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Run { config, actor } => {
+        Command::Run {
+            config,
+            actor,
+            generation,
+        } => {
             let cfg = config.load()?;
             if actor >= cfg.runtime.actors {
                 return Err(BadInput(format!(
@@ -108,9 +115,13 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 ))
                 .into());
             }
-            let c = crate::process::run(&cfg, actor)?;
+            let c = crate::process::run(&cfg, actor, generation)?;
             let json = serde_json::to_string(&c)?;
-            cfg.write_counters(&format!("actor-{actor}"), &json)?;
+            let name = match generation {
+                0 => format!("actor-{actor}"),
+                g => format!("actor-{actor}-g{g}"),
+            };
+            cfg.write_counters(&name, &json)?;
             tracing::info!(
                 actor,
                 episodes = c.episodes,

@@ -1,4 +1,5 @@
-//! `actor run`: one actor process. Steps its env with the pure-Rust policy on the newest
+//! `actor run`: one actor process (a restarted one has a new `generation` and fresh seed
+//! streams). Steps its env with the pure-Rust policy on the newest
 //! weights (picked up at episode start, or at every step with
 //! `runtime.mid_episode_weights`), publishes every transition to replay in slices
 //! and an episode summary to the learner, and in sync mode waits while its backlog of
@@ -16,6 +17,7 @@ use std::time::{Duration, Instant};
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct ActorCounters {
     pub actor: u32,
+    pub generation: u32,
     pub episodes: u64,
     pub env_steps: u64,
     pub published: u64,
@@ -114,9 +116,9 @@ fn pick_up(
 }
 
 /// Runs actor `actor` of the run of `cfg` until the learner's shutdown.
-pub fn run(cfg: &Config, actor: u32) -> anyhow::Result<ActorCounters> {
+pub fn run(cfg: &Config, actor: u32, generation: u32) -> anyhow::Result<ActorCounters> {
     ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
-    let bus = Bus::open(&cfg.runtime.run_id, &format!("actor-{actor}"))?;
+    let bus = Bus::open(&cfg.runtime.run_id, &format!("actor-{actor}-g{generation}"))?;
     let transitions = bus.transitions_publisher()?;
     let episodes = bus.episodes_publisher()?;
     let weights = bus.weights_subscriber()?;
@@ -129,15 +131,18 @@ pub fn run(cfg: &Config, actor: u32) -> anyhow::Result<ActorCounters> {
     let mut env = env::make(cfg.run.task, &cfg.env);
     let spec = env.spec().clone();
     let layouts = layouts(cfg, &spec);
-    let mut agent = Agent::new(cfg, &spec, seeds::actor_stream(master, actor));
+    let identity = seeds::restarted(actor, generation);
+    let mut agent = Agent::new(cfg, &spec, seeds::actor_stream(master, identity));
     let mut header: Option<WeightsHeader> = None;
     let mut c = ActorCounters {
         actor,
+        generation,
         ..Default::default()
     };
     let timeout = Duration::from_secs_f64(cfg.runtime.peer_timeout);
     let deadline = timeout;
     let mut slice: Vec<Transition> = Vec::with_capacity(SLICE);
+    let mut episode_buf: Vec<Transition> = Vec::new();
     // The run is over once the learner says so (or a signal arrives).
     let shut = std::cell::Cell::new(false);
     let stop = || {
@@ -183,8 +188,9 @@ pub fn run(cfg: &Config, actor: u32) -> anyhow::Result<ActorCounters> {
         let h = header.expect("weights received");
         let fraction = h.env_steps as f64 / cfg.train.total_env_steps as f64;
 
-        let seed = seeds::episode_seed(master, actor, episode);
-        // Transitions go out in slices as they come; counted once delivered.
+        let seed = seeds::episode_seed(master, identity, episode);
+        // The episode goes out when it ends (in slices), so a crash never leaves a
+        // half-finished episode in replay; transitions count once delivered.
         let mut outcome: Result<ipc::Sent, ipc::IpcError> = Ok(ipc::Sent::Delivered);
         let mut published = 0u64;
         let mut flush = |slice: &mut Vec<Transition>| {
@@ -199,6 +205,7 @@ pub fn run(cfg: &Config, actor: u32) -> anyhow::Result<ActorCounters> {
         };
         let ids = (actor, episode as u32);
         let mut mid_episode_error = None;
+        episode_buf.clear();
         let summary = run_episode(
             env.as_mut(),
             &mut agent,
@@ -207,10 +214,7 @@ pub fn run(cfg: &Config, actor: u32) -> anyhow::Result<ActorCounters> {
             false,
             ids,
             |t, agent| {
-                slice.push(*t);
-                if slice.len() == SLICE {
-                    flush(&mut slice);
-                }
+                episode_buf.push(*t);
                 if cfg.runtime.mid_episode_weights && mid_episode_error.is_none() {
                     mid_episode_error =
                         pick_up(&weights, &layouts, agent, &mut header, &mut c).err();
@@ -220,7 +224,10 @@ pub fn run(cfg: &Config, actor: u32) -> anyhow::Result<ActorCounters> {
         if let Some(e) = mid_episode_error {
             return Err(e);
         }
-        flush(&mut slice);
+        for chunk in episode_buf.chunks(SLICE) {
+            slice.extend_from_slice(chunk);
+            flush(&mut slice);
+        }
         c.published += published;
         if outcome? == ipc::Sent::Stopped {
             return Ok(c);
@@ -230,13 +237,14 @@ pub fn run(cfg: &Config, actor: u32) -> anyhow::Result<ActorCounters> {
         c.last_version = summary.weight_version;
         let msg = EpisodeMsg {
             actor,
+            generation,
             episode: episode as u32,
             length: summary.length,
             heuristic_steps: summary.heuristic_steps,
             success: summary.success,
             failure: summary.failure,
             timeout: summary.timeout,
-            _pad: [0; 5],
+            _pad: [0; 1],
             weight_version: summary.weight_version,
             published_total: c.published,
             reward: summary.reward,

@@ -16,7 +16,7 @@
 //! the `wake/<role>` events with a timeout, never a busy loop.
 
 use crate::transition::{Transition, MAX_TERMS};
-use iceoryx2::port::update_connections::UpdateConnections;
+pub use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
 
@@ -44,13 +44,16 @@ pub type SampleServer =
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
 pub struct EpisodeMsg {
     pub actor: u32,
+    /// How often this actor was restarted (its process generation); episodes count per
+    /// generation.
+    pub generation: u32,
     pub episode: u32,
     pub length: u32,
     pub heuristic_steps: u32,
     pub success: bool,
     pub failure: bool,
     pub timeout: bool,
-    pub _pad: [u8; 5],
+    pub _pad: [u8; 1],
     /// The weight version the episode was acted with.
     pub weight_version: u64,
     /// Transitions this actor has published so far, this episode included.

@@ -19,6 +19,12 @@ pub fn episode_seed(master: u64, actor: u32, episode: u64) -> u64 {
     Rng::derive(master ^ (EPISODE + actor as u64), episode).next_u64()
 }
 
+/// A restarted actor's identity in the seed streams: generation 0 is the original
+/// process, each restart gets fresh streams (`actor_stream` and `episode_seed` of it).
+pub fn restarted(actor: u32, generation: u32) -> u32 {
+    actor + generation * crate::ipc::MAX_ACTORS as u32
+}
+
 /// The replay buffer's sampling stream.
 pub fn replay_stream(master: u64) -> Rng {
     Rng::derive(master, REPLAY)

@@ -11,6 +11,7 @@
 use crate::train_local::{create_run_dir, TrainReport, Trainer};
 use actor::acting::{EpisodeSummary, PolicyWeights};
 use common::config::Mode;
+use common::ipc::UpdateConnections;
 use common::ipc::{self, Bus, ControlMsg, EpisodeMsg, Role, WeightsHeader, MAX_ACTORS};
 use common::Config;
 use std::collections::VecDeque;
@@ -33,6 +34,8 @@ pub struct LearnerCounters {
     pub sampled: u64,
     pub per_actor_published: Vec<u64>,
     pub per_actor_episodes: Vec<u64>,
+    /// Actor restarts seen (episodes from a new process generation).
+    pub restarts: u64,
     pub wall_seconds: f64,
 }
 
@@ -102,6 +105,8 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
         ..Default::default()
     };
     let mut lag_sum = 0u64;
+    let mut generations = [0u32; MAX_ACTORS];
+    let mut published_base = [0u64; MAX_ACTORS];
     let mut pending: VecDeque<EpisodeMsg> = VecDeque::new();
     let mut last_heard = Instant::now();
     let result = (|| -> anyhow::Result<()> {
@@ -117,6 +122,10 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
                 pending.push_back(*s.payload());
             }
             if pending.is_empty() {
+                // A (re)started actor gets the newest weights and the start command from
+                // the services' history once the publishers see it.
+                let _ = weights.update_connections();
+                let _ = control.update_connections();
                 anyhow::ensure!(
                     last_heard.elapsed() < timeout,
                     "learner: no episode from any actor for {timeout:?}"
@@ -137,7 +146,17 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
                     a < cfg.runtime.actors as usize,
                     "episode from unknown actor {a}"
                 );
-                c.per_actor_published[a] = msg.published_total;
+                // A restarted actor (new generation) counts from zero again: keep what its
+                // earlier generations published.
+                if msg.generation > generations[a] {
+                    published_base[a] = c.per_actor_published[a];
+                    generations[a] = msg.generation;
+                    header.trained[a] = 0;
+                    c.restarts += 1;
+                }
+                if msg.generation == generations[a] {
+                    c.per_actor_published[a] = published_base[a] + msg.published_total;
+                }
                 c.per_actor_episodes[a] += 1;
                 let published: u64 = c.per_actor_published.iter().sum();
                 let replay_len = (published as usize).min(cfg.replay.capacity);
@@ -146,6 +165,7 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
                 c.max_policy_lag = c.max_policy_lag.max(lag);
                 let train = k + 1 == take;
                 let mut sampler = Sampler {
+                    bus: &bus,
                     client: &client,
                     listener: &listener,
                     wake_replay: &wake_replay,
@@ -166,7 +186,9 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
                         Ok(())
                     },
                 )?;
-                header.trained[a] = msg.episode + 1;
+                if msg.generation == generations[a] {
+                    header.trained[a] = msg.episode + 1;
+                }
                 if trainer.done() {
                     break;
                 }
@@ -209,6 +231,7 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
 /// learner computes. Requests are served in order from replay's one seeded stream, so
 /// the batches are the same as without the overlap.
 struct Sampler<'a> {
+    bus: &'a Bus,
     client: &'a ipc::SampleClient,
     listener: &'a ipc::Listener,
     wake_replay: &'a ipc::Notifier,
@@ -253,6 +276,10 @@ impl Sampler<'_> {
                 out.extend_from_slice(response.payload());
                 break;
             }
+            anyhow::ensure!(
+                !self.bus.terminated(),
+                "learner: interrupted while waiting for replay"
+            );
             anyhow::ensure!(
                 since.elapsed() < self.timeout,
                 "learner: no sample from replay for {:?}",

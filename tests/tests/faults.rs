@@ -1,0 +1,143 @@
+//! Faults through the launcher (`deploy/local.sh`) and the real processes: an actor
+//! killed with `kill -9` is restarted and the run goes on; a dead replay stops the whole
+//! run and the launcher names it.
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+use tests::{texts, unique, workspace_root};
+
+const WATCHDOG: Duration = Duration::from_secs(240);
+
+/// The PID of the process of run `id` whose command line contains `what`.
+fn pid_of(id: &str, what: &str) -> Option<u32> {
+    let out = Command::new("pgrep")
+        .args(["-f", &format!("{what}.*run_id=\"{id}\"")])
+        .output()
+        .ok()?;
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .next()?
+        .trim()
+        .parse()
+        .ok()
+}
+
+fn launch(id: &str, sets: &[&str]) -> std::process::Child {
+    let root = workspace_root();
+    let mut c = Command::new(root.join("deploy/local.sh"));
+    c.args(["1", "--config", "configs/pendulum/sac.toml", "--run-id", id])
+        .args(sets.iter().flat_map(|s| ["--set", s]))
+        .current_dir(&root)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    c.spawn().expect("launch")
+}
+
+/// Waits for `what` of run `id` to appear, then kills it with SIGKILL.
+fn kill_when_running(id: &str, what: &str, after: Duration) {
+    let start = Instant::now();
+    let pid = loop {
+        if let Some(p) = pid_of(id, what) {
+            break p;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "{what} of {id} never started"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    std::thread::sleep(after);
+    let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+}
+
+fn finish(child: std::process::Child, id: &str) -> (Option<i32>, String, String) {
+    let start = Instant::now();
+    let mut child = child;
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed() > WATCHDOG {
+            let _ = child.kill();
+            for what in ["replay run", "learner run", "actor run"] {
+                if let Some(p) = pid_of(id, what) {
+                    let _ = Command::new("kill").args(["-9", &p.to_string()]).status();
+                }
+            }
+            panic!("run {id} did not finish within {WATCHDOG:?}");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let out = child.wait_with_output().unwrap();
+    let (stdout, stderr) = texts(&out);
+    (out.status.code(), stdout, stderr)
+}
+
+fn json(path: std::path::PathBuf) -> serde_json::Value {
+    serde_json::from_str(
+        &std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+    )
+    .unwrap()
+}
+
+#[test]
+fn a_killed_actor_is_restarted_and_the_run_goes_on() {
+    let id = unique("fault-actor");
+    let child = launch(
+        &id,
+        &[
+            "train.total_env_steps=4000",
+            "algo.gradient_steps=100",
+            "train.eval_episodes=1",
+        ],
+    );
+    kill_when_running(&id, "actor run", Duration::from_millis(1500));
+    let (code, _, stderr) = finish(child, &id);
+    let dir = workspace_root().join("runs").join(&id);
+    assert_eq!(code, Some(0), "{stderr}");
+    assert!(
+        stderr.contains("actor-0 died") && stderr.contains("restarting"),
+        "{stderr}"
+    );
+    let (learner, replay) = (
+        json(dir.join("counters/learner.json")),
+        json(dir.join("counters/replay.json")),
+    );
+    assert_eq!(learner["restarts"], 1, "{learner}");
+    assert!(
+        learner["env_steps"].as_u64().unwrap() >= 4000,
+        "the run reached its end: {learner}"
+    );
+    assert_eq!(replay["received"], replay["inserted"]);
+    // Episodes are published whole at their end: whatever replay holds is complete
+    // episodes, at least all those the learner accounted.
+    assert!(
+        replay["received"].as_u64() >= learner["published"].as_u64(),
+        "{replay} {learner}"
+    );
+    let restarted = json(dir.join("counters/actor-0-g1.json"));
+    assert_eq!(restarted["generation"], 1);
+    assert!(
+        restarted["episodes"].as_u64().unwrap() >= 1,
+        "the restarted actor acted: {restarted}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_dead_replay_stops_the_run_and_is_named() {
+    let id = unique("fault-replay");
+    let child = launch(
+        &id,
+        &["train.total_env_steps=1000000", "algo.gradient_steps=20"],
+    );
+    kill_when_running(&id, "replay run", Duration::from_millis(1500));
+    let (code, _, stderr) = finish(child, &id);
+    assert_ne!(code, Some(0), "{stderr}");
+    assert!(stderr.contains("replay died"), "{stderr}");
+    for what in ["replay run", "learner run", "actor run"] {
+        assert!(
+            pid_of(&id, what).is_none(),
+            "{what} of {id} is still running"
+        );
+    }
+    std::fs::remove_dir_all(workspace_root().join("runs").join(&id)).ok();
+}
