@@ -145,13 +145,19 @@ fn a_dead_replay_stops_the_run_and_is_named() {
 #[test]
 fn a_dead_learner_stops_the_run_and_is_named() {
     let id = unique("fault-learner");
-    let child = launch(&id, &["train.total_env_steps=1000000", "algo.gradient_steps=20"]);
+    let child = launch(
+        &id,
+        &["train.total_env_steps=1000000", "algo.gradient_steps=20"],
+    );
     kill_when_running(&id, "learner run", Duration::from_millis(1500));
     let (code, _, stderr) = finish(child, &id);
     assert_eq!(code, Some(1), "{stderr}");
     assert!(stderr.contains("learner died"), "{stderr}");
     for what in ["replay run", "learner run", "actor run"] {
-        assert!(pid_of(&id, what).is_none(), "{what} of {id} is still running");
+        assert!(
+            pid_of(&id, what).is_none(),
+            "{what} of {id} is still running"
+        );
     }
     std::fs::remove_dir_all(workspace_root().join("runs").join(&id)).ok();
 }
