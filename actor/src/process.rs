@@ -141,7 +141,6 @@ pub fn run(cfg: &Config, actor: u32, generation: u32) -> anyhow::Result<ActorCou
     };
     let timeout = Duration::from_secs_f64(cfg.runtime.peer_timeout);
     let deadline = timeout;
-    let mut slice: Vec<Transition> = Vec::with_capacity(SLICE);
     let mut episode_buf: Vec<Transition> = Vec::new();
     // The run is over once the learner says so (or a signal arrives).
     let shut = std::cell::Cell::new(false);
@@ -189,20 +188,6 @@ pub fn run(cfg: &Config, actor: u32, generation: u32) -> anyhow::Result<ActorCou
         let fraction = h.env_steps as f64 / cfg.train.total_env_steps as f64;
 
         let seed = seeds::episode_seed(master, identity, episode);
-        // The episode goes out when it ends (in slices), so a crash never leaves a
-        // half-finished episode in replay; transitions count once delivered.
-        let mut outcome: Result<ipc::Sent, ipc::IpcError> = Ok(ipc::Sent::Delivered);
-        let mut published = 0u64;
-        let mut flush = |slice: &mut Vec<Transition>| {
-            if !slice.is_empty() && matches!(outcome, Ok(ipc::Sent::Delivered)) {
-                outcome = ipc::publish_slice(&transitions, slice, 1, deadline, &stop);
-                if matches!(outcome, Ok(ipc::Sent::Delivered)) {
-                    published += slice.len() as u64;
-                }
-                let _ = wake_replay.notify();
-            }
-            slice.clear();
-        };
         let ids = (actor, episode as u32);
         let mut mid_episode_error = None;
         episode_buf.clear();
@@ -224,13 +209,15 @@ pub fn run(cfg: &Config, actor: u32, generation: u32) -> anyhow::Result<ActorCou
         if let Some(e) = mid_episode_error {
             return Err(e);
         }
+        // The episode goes out when it ends (in slices), so a crash never leaves a
+        // half-finished episode in replay; transitions count once delivered.
         for chunk in episode_buf.chunks(SLICE) {
-            slice.extend_from_slice(chunk);
-            flush(&mut slice);
-        }
-        c.published += published;
-        if outcome? == ipc::Sent::Stopped {
-            return Ok(c);
+            let sent = ipc::publish_slice(&transitions, chunk, 1, deadline, &stop)?;
+            let _ = wake_replay.notify();
+            if sent == ipc::Sent::Stopped {
+                return Ok(c);
+            }
+            c.published += chunk.len() as u64;
         }
         c.env_steps += summary.length as u64;
         c.episodes += 1;
