@@ -521,14 +521,8 @@ pub fn evaluate_checkpoint(checkpoint_path: &Path, episodes: u32) -> anyhow::Res
     let dir = checkpoint_path.parent().unwrap_or(Path::new("."));
     let config_path = dir.join("config.toml");
     let cfg = Config::load(Some(&config_path), &[])?;
-    let env = env::make(cfg.run.task, &cfg.env);
-    let mut learner = methods::build(
-        &cfg,
-        dims(&cfg, env.spec()),
-        seeds::learner_seed(cfg.run.seed),
-    );
-    checkpoint::load(checkpoint_path, learner.as_mut())
-        .map_err(|e| common::cli::BadInput(format!("{e:#}")))?;
+    let (learner, _) =
+        load_learner(&cfg, checkpoint_path).map_err(|e| common::cli::BadInput(format!("{e:#}")))?;
     evaluate(&cfg, weights(learner.policies()), episodes)
 }
 
