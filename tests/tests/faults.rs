@@ -122,17 +122,18 @@ fn a_killed_actor_is_restarted_and_the_run_goes_on() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-#[test]
-fn a_dead_replay_stops_the_run_and_is_named() {
-    let id = unique("fault-replay");
+/// Kills `what` ("replay run" or "learner run") of a long run: the launcher must stop
+/// every process, name the dead one and exit 1.
+fn dead_process_stops_the_run(tag: &str, what: &str, name: &str) {
+    let id = unique(tag);
     let child = launch(
         &id,
         &["train.total_env_steps=1000000", "algo.gradient_steps=20"],
     );
-    kill_when_running(&id, "replay run", Duration::from_millis(1500));
+    kill_when_running(&id, what, Duration::from_millis(1500));
     let (code, _, stderr) = finish(child, &id);
-    assert_ne!(code, Some(0), "{stderr}");
-    assert!(stderr.contains("replay died"), "{stderr}");
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(stderr.contains(&format!("{name} died")), "{stderr}");
     for what in ["replay run", "learner run", "actor run"] {
         assert!(
             pid_of(&id, what).is_none(),
@@ -143,21 +144,11 @@ fn a_dead_replay_stops_the_run_and_is_named() {
 }
 
 #[test]
+fn a_dead_replay_stops_the_run_and_is_named() {
+    dead_process_stops_the_run("fault-replay", "replay run", "replay");
+}
+
+#[test]
 fn a_dead_learner_stops_the_run_and_is_named() {
-    let id = unique("fault-learner");
-    let child = launch(
-        &id,
-        &["train.total_env_steps=1000000", "algo.gradient_steps=20"],
-    );
-    kill_when_running(&id, "learner run", Duration::from_millis(1500));
-    let (code, _, stderr) = finish(child, &id);
-    assert_eq!(code, Some(1), "{stderr}");
-    assert!(stderr.contains("learner died"), "{stderr}");
-    for what in ["replay run", "learner run", "actor run"] {
-        assert!(
-            pid_of(&id, what).is_none(),
-            "{what} of {id} is still running"
-        );
-    }
-    std::fs::remove_dir_all(workspace_root().join("runs").join(&id)).ok();
+    dead_process_stops_the_run("fault-learner", "learner run", "learner");
 }
