@@ -8,14 +8,18 @@
 # counters/, logs/).
 #
 # Usage: deploy/local.sh [N] [--config FILE] [--set section.key=value ...] [--run-id ID]
-#   N actors (default 1); default config configs/pick-and-lift/ebe_ac.toml, shortened to
-#   50,000 env steps (override with --set train.total_env_steps=...).
+#        deploy/local.sh [N] --resume runs/<id> [--set section.key=value ...]
+#   N actors (default 1; on resume, the run's); default config
+#   configs/pick-and-lift/ebe_ac.toml; a new run is shortened to 50,000 env steps (override
+#   with --set train.total_env_steps=...). --resume goes on with a stopped run from its latest
+#   checkpoint (its config.toml plus any --set, e.g. a larger train.total_env_steps).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-actors=1
-config=$root/configs/pick-and-lift/ebe_ac.toml
-sets=(--set train.total_env_steps=50000)
+actors=
+config=
+sets=()
 run_id=
+resume=
 if [[ $# -gt 0 && $1 =~ ^[0-9]+$ ]]; then
   actors=$1
   shift
@@ -25,42 +29,76 @@ while [[ $# -gt 0 ]]; do
     --config) config=${2:?--config needs a file}; shift 2 ;;
     --set) sets+=(--set "${2:?--set needs KEY=VALUE}"); shift 2 ;;
     --run-id) run_id=${2:?--run-id needs a name}; shift 2 ;;
-    -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
+    --resume) resume=${2:?--resume needs a run directory}; shift 2 ;;
+    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
     *) echo "deploy/local.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
+if [[ -n $resume ]]; then
+  if [[ -n $config || -n $run_id ]]; then
+    echo "deploy/local.sh: --resume takes the run's own config and id (no --config, --run-id)" >&2
+    exit 2
+  fi
+  if [[ ! -f $resume/config.toml ]]; then
+    echo "deploy/local.sh: --resume $resume: expected a run directory with config.toml" >&2
+    exit 2
+  fi
+  resume=$(cd "$resume" && pwd)
+  config=$resume/config.toml
+  run_id=$(basename "$resume")
+  runs=$(dirname "$resume")
+else
+  config=${config:-$root/configs/pick-and-lift/ebe_ac.toml}
+  sets=(--set train.total_env_steps=50000 "${sets[@]}")
+  name=$(basename "$(dirname "$config")")-$(basename "$config" .toml)
+  run_id=${run_id:-$name-$(date +%Y%m%d-%H%M%S)}
+  runs=$root/runs
+fi
+[[ -n $actors ]] && sets+=(--set "runtime.actors=$actors")
 
 "$root/deploy/bootstrap.sh"
 bin=$root/target/release
-name=$(basename "$(dirname "$config")")-$(basename "$config" .toml)
-run_id=${run_id:-$name-$(date +%Y%m%d-%H%M%S)}
-run_dir=$root/runs/$run_id
+run_dir=$runs/$run_id
 common=(--config "$config" "${sets[@]}"
-  --set "runtime.run_id=\"$run_id\"" --set "runtime.actors=$actors"
-  --set "runtime.iceoryx2_config=\"$root/configs/iceoryx2.toml\"" --set "train.runs_dir=\"$root/runs\"")
+  --set "runtime.run_id=\"$run_id\"" --set "runtime.iceoryx2_config=\"$root/configs/iceoryx2.toml\""
+  --set "train.runs_dir=\"$runs\"")
 # Bad input stops here with exit code 2: nothing started, nothing written.
 "$bin/learner" check "${common[@]}" > /dev/null
+# The process generation each actor goes on with (0 for a new run).
+if [[ -n $resume ]]; then
+  mapfile -t first_gens < <("$bin/learner" resume-check "$run_dir" "${sets[@]}")
+  [[ ${#first_gens[@]} -gt 0 ]] || exit 2
+  mode=(--resume)
+else
+  mapfile -t first_gens < <(for ((i = 0; i < ${actors:-1}; i++)); do echo 0; done)
+  mode=()
+fi
+actors=${#first_gens[@]}
 
 mkdir -p "$run_dir/logs"
 cd "$root"
 names=()
 pids=()
 gens=()
+restarts=()
 start() { # slot name generation command...
   local slot=$1 name=$2 gen=$3; shift 3
   local log=$name
   [[ $gen != 0 ]] && log=$name.g$gen
-  "$@" > "$run_dir/logs/$log.out" 2> "$run_dir/logs/$log.log" &
+  "$@" >> "$run_dir/logs/$log.out" 2>> "$run_dir/logs/$log.log" &
   names[$slot]=$name
   pids[$slot]=$!
   gens[$slot]=$gen
 }
-start 0 replay 0 "$bin/replay" run "${common[@]}"
-start 1 learner 0 "$bin/learner" run "${common[@]}" --json
+start 0 replay 0 "$bin/replay" run "${common[@]}" "${mode[@]}"
+start 1 learner 0 "$bin/learner" run "${common[@]}" "${mode[@]}" --json
 for ((i = 0; i < actors; i++)); do
-  start $((i + 2)) "actor-$i" 0 "$bin/actor" run "${common[@]}" --actor "$i"
+  start $((i + 2)) "actor-$i" "${first_gens[$i]}" "$bin/actor" run "${common[@]}" --actor "$i" --generation "${first_gens[$i]}"
+  restarts[$((i + 2))]=0
 done
-echo "run $run_id: replay, learner and $actors actor(s) started; logs in $run_dir/logs" >&2
+verb=started
+[[ -n $resume ]] && verb=resumed
+echo "run $run_id: replay, learner and $actors actor(s) $verb; logs in $run_dir/logs" >&2
 # Progress: a live bar on a terminal, the learner's log otherwise.
 if [[ -t 2 ]]; then
   "$bin/learner" progress "$run_dir" --pid "${pids[1]}" &
@@ -93,8 +131,9 @@ while kill -0 "$learner_pid" 2> /dev/null; do
     pids[$k]=0
     [[ $status == 0 || $stopping == 1 ]] && continue
     name=${names[$k]}
-    if [[ $name == actor-* && ${gens[$k]} -lt $max_restarts ]]; then
+    if [[ $name == actor-* && ${restarts[$k]} -lt $max_restarts ]]; then
       gen=$((gens[$k] + 1))
+      restarts[$k]=$((restarts[$k] + 1))
       echo "$name died (exit $status): restarting it (generation $gen)" >&2
       start "$k" "$name" "$gen" "$bin/actor" run "${common[@]}" --actor "${name#actor-}" --generation "$gen"
     else

@@ -5,7 +5,7 @@
 use crate::env::{Env, EnvSpec, Observation, Outcome, MAX_TERMS};
 use common::config::{Config, Epsilon, Method, Selection};
 use common::policy::{Inputs, Policy, PolicyLayout};
-use common::transition::{fill, Acting, SKILL_DIM};
+use common::transition::{fill, Acting, EpisodeId, SKILL_DIM};
 use common::{Rng, Transition};
 
 /// Weights for one of the method's policies, as the learner exports them.
@@ -49,6 +49,7 @@ pub struct Agent {
     selection: Selection,
     epsilon: Epsilon,
     skill_dim: usize,
+    /// This episode's stream (action noise, policy choice, skill).
     rng: Rng,
     /// This episode's policy (index into `policies`) and skill.
     current: usize,
@@ -57,8 +58,8 @@ pub struct Agent {
 }
 
 impl Agent {
-    /// An agent for `cfg`'s method on an env of `spec`, drawing from `rng`.
-    pub fn new(cfg: &Config, spec: &EnvSpec, rng: Rng) -> Self {
+    /// An agent for `cfg`'s method on an env of `spec`.
+    pub fn new(cfg: &Config, spec: &EnvSpec) -> Self {
         let method = cfg.algo.method;
         let inputs = Inputs::of(method);
         let skill_dim = if method.uses_skills() {
@@ -80,7 +81,7 @@ impl Agent {
             selection: cfg.ebe.selection,
             epsilon: cfg.ebe.epsilon.clone(),
             skill_dim,
-            rng,
+            rng: Rng::new(0),
             current: 0,
             skill: [0.0; SKILL_DIM],
             buf: Vec::new(),
@@ -132,9 +133,10 @@ impl Agent {
         }
     }
 
-    /// Starts an episode at training progress `fraction`: draws the DIAYN skill and, with
-    /// per-episode selection, the policy.
-    pub fn begin_episode(&mut self, fraction: f64) {
+    /// Starts an episode at training progress `fraction`, drawing from `rng` from now on:
+    /// the DIAYN skill and, with per-episode selection, the policy.
+    pub fn begin_episode(&mut self, fraction: f64, rng: Rng) {
+        self.rng = rng;
         for k in &mut self.skill[..self.skill_dim] {
             *k = self.rng.normal() as f32;
         }
@@ -211,11 +213,11 @@ pub fn run_episode(
     seed: u64,
     fraction: f64,
     deterministic: bool,
-    ids: (u32, u32),
+    id: EpisodeId,
     mut emit: impl FnMut(&Transition, &mut Agent),
 ) -> EpisodeSummary {
     let mut obs = env.reset(seed);
-    agent.begin_episode(fraction);
+    agent.begin_episode(fraction, common::seeds::acting_stream(seed));
     let mut summary = EpisodeSummary {
         weight_version: agent.version(),
         epsilon: agent.epsilon(fraction),
@@ -236,8 +238,9 @@ pub fn run_episode(
             terminal: s.outcome.is_terminal(),
             truncated: s.outcome.is_truncated(),
             acting,
-            actor: ids.0,
-            episode: ids.1,
+            generation: id.generation,
+            actor: id.actor,
+            episode: id.episode,
             step,
             ..Transition::default()
         };

@@ -55,7 +55,7 @@ pub enum Command {
         actor: u32,
         /// How often this actor was restarted (the launcher counts; fresh seed streams).
         #[arg(long, default_value_t = 0)]
-        generation: u32,
+        generation: u8,
     },
     /// Run the scripted expert and report its success rate and returns.
     Expert {

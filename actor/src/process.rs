@@ -10,6 +10,7 @@ use crate::env;
 use common::config::Mode;
 use common::ipc::{self, Bus, ControlMsg, EpisodeMsg, Role, WeightsHeader, SLICE};
 use common::policy::{Inputs, PolicyLayout};
+use common::transition::EpisodeId;
 use common::{seeds, Config, Transition};
 use std::time::{Duration, Instant};
 
@@ -116,7 +117,7 @@ fn pick_up(
 }
 
 /// Runs actor `actor` of the run of `cfg` until the learner's shutdown.
-pub fn run(cfg: &Config, actor: u32, generation: u32) -> anyhow::Result<ActorCounters> {
+pub fn run(cfg: &Config, actor: u32, generation: u8) -> anyhow::Result<ActorCounters> {
     ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
     let bus = Bus::open(&cfg.runtime.run_id, &format!("actor-{actor}-g{generation}"))?;
     let transitions = bus.transitions_publisher()?;
@@ -131,12 +132,12 @@ pub fn run(cfg: &Config, actor: u32, generation: u32) -> anyhow::Result<ActorCou
     let mut env = env::make(cfg.run.task, &cfg.env);
     let spec = env.spec().clone();
     let layouts = layouts(cfg, &spec);
-    let identity = seeds::restarted(actor, generation);
-    let mut agent = Agent::new(cfg, &spec, seeds::actor_stream(master, identity));
+    let identity = seeds::restarted(actor, generation as u32);
+    let mut agent = Agent::new(cfg, &spec);
     let mut header: Option<WeightsHeader> = None;
     let mut c = ActorCounters {
         actor,
-        generation,
+        generation: generation as u32,
         ..Default::default()
     };
     let timeout = Duration::from_secs_f64(cfg.runtime.peer_timeout);
@@ -153,7 +154,8 @@ pub fn run(cfg: &Config, actor: u32, generation: u32) -> anyhow::Result<ActorCou
         shut.get() || bus.terminated()
     };
 
-    for episode in 0u64.. {
+    let mut first_episode: Option<u64> = None;
+    for episode_index in 0u64.. {
         // The newest weights; in sync mode, wait until the learner has caught up.
         let since = Instant::now();
         loop {
@@ -170,9 +172,12 @@ pub fn run(cfg: &Config, actor: u32, generation: u32) -> anyhow::Result<ActorCou
                 return Ok(c);
             }
             if let Some(h) = header {
-                let trained = h.trained[actor as usize] as u64;
+                // A resumed run goes on after the episodes the learner's checkpoint holds.
+                let first = *first_episode
+                    .get_or_insert(h.accounted.next_episode(actor, generation) as u64);
+                let trained = h.accounted.next_episode(actor, generation) as u64;
                 if cfg.runtime.mode == Mode::Async
-                    || episode <= trained + cfg.runtime.max_backlog as u64
+                    || first + episode_index <= trained + cfg.runtime.max_backlog as u64
                 {
                     break;
                 }
@@ -185,10 +190,15 @@ pub fn run(cfg: &Config, actor: u32, generation: u32) -> anyhow::Result<ActorCou
         }
         c.waited_s += since.elapsed().as_secs_f64();
         let h = header.expect("weights received");
+        let episode = first_episode.expect("set with the weights") + episode_index;
         let fraction = h.env_steps as f64 / cfg.train.total_env_steps as f64;
 
         let seed = seeds::episode_seed(master, identity, episode);
-        let ids = (actor, episode as u32);
+        let id = EpisodeId {
+            actor,
+            generation,
+            episode: episode as u32,
+        };
         let mut mid_episode_error = None;
         episode_buf.clear();
         let summary = run_episode(
@@ -197,7 +207,7 @@ pub fn run(cfg: &Config, actor: u32, generation: u32) -> anyhow::Result<ActorCou
             seed,
             fraction,
             false,
-            ids,
+            id,
             |t, agent| {
                 episode_buf.push(*t);
                 if cfg.runtime.mid_episode_weights && mid_episode_error.is_none() {
@@ -224,7 +234,7 @@ pub fn run(cfg: &Config, actor: u32, generation: u32) -> anyhow::Result<ActorCou
         c.last_version = summary.weight_version;
         let msg = EpisodeMsg {
             actor,
-            generation,
+            generation: generation as u32,
             episode: episode as u32,
             length: summary.length,
             heuristic_steps: summary.heuristic_steps,
@@ -233,7 +243,6 @@ pub fn run(cfg: &Config, actor: u32, generation: u32) -> anyhow::Result<ActorCou
             timeout: summary.timeout,
             _pad: [0; 1],
             weight_version: summary.weight_version,
-            published_total: c.published,
             reward: summary.reward,
             terms: summary.terms,
             epsilon: summary.epsilon,

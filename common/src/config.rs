@@ -351,6 +351,24 @@ pub struct TrainConfig {
     /// Evaluate the deployed policy every this many episodes (0: never), for this many episodes.
     pub eval_every: u32,
     pub eval_episodes: u32,
+    /// A full checkpoint (learner, replay buffer, counters; what `--resume` continues
+    /// from) every this many episodes (0: only at the end of the run), keeping the newest
+    /// `keep_checkpoints`.
+    pub checkpoint_every: u32,
+    pub keep_checkpoints: u32,
+    /// A non-finite loss or weight: `stop` the learner naming the network, or `skip` the
+    /// update block (back to the state before it; stops after `max_skipped_blocks` in a row).
+    pub on_non_finite: NonFinite,
+    pub max_skipped_blocks: u32,
+}
+
+/// What the learner does about a non-finite loss or weight (nothing non-finite is ever
+/// broadcast either way).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NonFinite {
+    Stop,
+    Skip,
 }
 
 impl Default for TrainConfig {
@@ -361,6 +379,10 @@ impl Default for TrainConfig {
             runs_dir: "runs".to_string(),
             eval_every: 0,
             eval_episodes: 10,
+            checkpoint_every: 500,
+            keep_checkpoints: 2,
+            on_non_finite: NonFinite::Stop,
+            max_skipped_blocks: 10,
         }
     }
 }
@@ -604,6 +626,16 @@ impl Config {
             self.train.eval_every == 0 || self.train.eval_episodes >= 1,
             "train.eval_episodes",
             "an integer >= 1 when train.eval_every > 0",
+        )?;
+        check(
+            self.train.keep_checkpoints >= 1,
+            "train.keep_checkpoints",
+            "an integer >= 1",
+        )?;
+        check(
+            self.train.max_skipped_blocks >= 1,
+            "train.max_skipped_blocks",
+            "an integer >= 1",
         )?;
         let r = &self.runtime;
         let max_actors = crate::ipc::MAX_ACTORS as u32;

@@ -9,13 +9,14 @@
 //! | `episodes` | publish-subscribe, no loss | [`EpisodeMsg`] | actors -> learner |
 //! | `weights` | publish-subscribe, history 1 | [`WeightsHeader`] + `[f32]` | learner -> actors |
 //! | `control` | publish-subscribe, history 1 | [`ControlMsg`] | learner -> all |
+//! | `snapshot` | request-response | [`SnapshotRequest`] -> [`SnapshotDone`] | learner <-> replay |
 //! | `wake/<role>` | event | - | anyone -> the process of that role |
 //!
 //! No loss (`iceoryx2-notes.md`): safe overflow off, `RetryUntilDelivered`, and a send that
 //! reached fewer subscribers than expected (the start-up race) is repeated. Waiting is on
 //! the `wake/<role>` events with a timeout, never a busy loop.
 
-use crate::transition::{Transition, MAX_TERMS};
+use crate::transition::{EpisodeId, Transition, MAX_TERMS};
 pub use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
@@ -38,6 +39,10 @@ pub type PendingSample =
     iceoryx2::pending_response::PendingResponse<Service, SampleRequest, (), [Transition], ()>;
 pub type SampleServer =
     iceoryx2::port::server::Server<Service, SampleRequest, (), [Transition], ()>;
+pub type SnapshotClient =
+    iceoryx2::port::client::Client<Service, SnapshotRequest, (), SnapshotDone, ()>;
+pub type SnapshotServer =
+    iceoryx2::port::server::Server<Service, SnapshotRequest, (), SnapshotDone, ()>;
 
 /// One finished episode, as an actor reports it (the learner's episode-end trigger).
 #[repr(C)]
@@ -56,8 +61,6 @@ pub struct EpisodeMsg {
     pub _pad: [u8; 1],
     /// The weight version the episode was acted with.
     pub weight_version: u64,
-    /// Transitions this actor has published so far, this episode included.
-    pub published_total: u64,
     pub reward: f64,
     pub terms: [f64; MAX_TERMS],
     pub epsilon: f64,
@@ -77,8 +80,9 @@ pub struct WeightsHeader {
     pub lengths: [u64; 2],
     pub policies: u32,
     pub _pad: u32,
-    /// Episodes of each actor the learner has accounted (sync mode waits on it).
-    pub trained: [u32; MAX_ACTORS],
+    /// The episodes the learner has accounted (sync-mode actors wait on it; a resumed
+    /// actor goes on from it).
+    pub accounted: Cut,
 }
 
 impl Default for WeightsHeader {
@@ -92,20 +96,103 @@ impl Default for WeightsHeader {
             lengths: [0; 2],
             policies: 0,
             _pad: 0,
-            trained: [0; MAX_ACTORS],
+            accounted: Cut::default(),
+        }
+    }
+}
+
+/// A set of episodes closed under "earlier": per actor, a process generation and how many
+/// episodes of that generation (every episode of an older generation is in). The
+/// learner's accounted episodes, what replay has inserted, and what a snapshot keeps.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+pub struct Cut {
+    pub generations: [u32; MAX_ACTORS],
+    pub episodes: [u32; MAX_ACTORS],
+}
+
+impl Default for Cut {
+    fn default() -> Self {
+        Self {
+            generations: [0; MAX_ACTORS],
+            episodes: [0; MAX_ACTORS],
+        }
+    }
+}
+
+impl Cut {
+    /// Whether episode `id` is in the set.
+    pub fn covers(&self, id: EpisodeId) -> bool {
+        let a = id.actor as usize;
+        a < MAX_ACTORS
+            && (u32::from(id.generation), id.episode) < (self.generations[a], self.episodes[a])
+    }
+
+    /// Adds episode `id` (and, per the closure, everything before it); returns whether it
+    /// is the first of a newer generation of its actor.
+    pub fn add(&mut self, id: EpisodeId) -> bool {
+        let a = id.actor as usize;
+        if a >= MAX_ACTORS {
+            return false;
+        }
+        let g = u32::from(id.generation);
+        let newer = g > self.generations[a];
+        if newer || (g == self.generations[a] && id.episode >= self.episodes[a]) {
+            self.generations[a] = g;
+            self.episodes[a] = id.episode + 1;
+        }
+        newer
+    }
+
+    /// Whether every episode of `other` is in this set.
+    pub fn contains(&self, other: &Cut) -> bool {
+        (0..MAX_ACTORS).all(|a| {
+            other.episodes[a] == 0
+                || (self.generations[a], self.episodes[a])
+                    >= (other.generations[a], other.episodes[a])
+        })
+    }
+
+    /// Where actor `actor`'s process of `generation` starts: the episodes of its own
+    /// generation already in the set (a resumed run), else 0.
+    pub fn next_episode(&self, actor: u32, generation: u8) -> u32 {
+        let a = actor as usize;
+        if a < MAX_ACTORS && self.generations[a] == u32::from(generation) {
+            self.episodes[a]
+        } else {
+            0
         }
     }
 }
 
 /// A request for one uniformly sampled batch; served once the replay buffer has
-/// inserted at least `min_inserted` transitions (so an episode's transitions are in
-/// before the updates it triggers).
+/// inserted every episode of `after` (so an episode's transitions are in before the
+/// updates it triggers).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
 pub struct SampleRequest {
     pub batch: u32,
     pub _pad: u32,
-    pub min_inserted: u64,
+    pub after: Cut,
+}
+
+/// The learner asks replay to save its buffer for checkpoint `checkpoint` (the learner's
+/// episode count): the transitions of the episodes of `cut`, once all of them are in.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+pub struct SnapshotRequest {
+    pub checkpoint: u64,
+    pub cut: Cut,
+}
+
+/// Replay's answer: how many transitions it saved, or that saving failed (its log says
+/// why).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+pub struct SnapshotDone {
+    pub transitions: u64,
+    pub ok: u32,
+    pub _pad: u32,
 }
 
 /// Run-wide commands of the learner (the run's owner).
@@ -439,6 +526,48 @@ impl Bus {
 
     pub fn sample_client(&self) -> Result<SampleClient, IpcError> {
         ipc!(self.sample()?.client_builder().create(), "client sample")
+    }
+
+    fn snapshot(
+        &self,
+    ) -> Result<
+        iceoryx2::service::port_factory::request_response::PortFactory<
+            Service,
+            SnapshotRequest,
+            (),
+            SnapshotDone,
+            (),
+        >,
+        IpcError,
+    > {
+        ipc!(
+            self.node
+                .service_builder(&self.service_name("snapshot")?)
+                .request_response::<SnapshotRequest, SnapshotDone>()
+                .enable_safe_overflow_for_requests(false)
+                .enable_safe_overflow_for_responses(false)
+                .max_active_requests_per_client(1)
+                .max_response_buffer_size(1)
+                .max_servers(1)
+                .max_clients(1)
+                .max_nodes(MAX_ACTORS + 8)
+                .open_or_create(),
+            "service snapshot"
+        )
+    }
+
+    pub fn snapshot_server(&self) -> Result<SnapshotServer, IpcError> {
+        ipc!(
+            self.snapshot()?.server_builder().create(),
+            "server snapshot"
+        )
+    }
+
+    pub fn snapshot_client(&self) -> Result<SnapshotClient, IpcError> {
+        ipc!(
+            self.snapshot()?.client_builder().create(),
+            "client snapshot"
+        )
     }
 
     fn event(

@@ -4,6 +4,7 @@
 //! It also holds the transition record and the pure-Rust policy forward pass, so that
 //! actors never link libtorch.
 
+pub mod checkpoints;
 pub mod cli;
 pub mod config;
 pub mod ipc;

@@ -73,6 +73,28 @@ impl Rng {
         ((self.next_u64() as u128 * n as u128) >> 64) as u64
     }
 
+    /// The generator's whole state (for checkpoints): the four words, then whether a
+    /// spare normal is pending and its bits.
+    pub fn state(&self) -> [u64; 6] {
+        let [a, b, c, d] = self.s;
+        [
+            a,
+            b,
+            c,
+            d,
+            self.spare.is_some() as u64,
+            self.spare.unwrap_or(0),
+        ]
+    }
+
+    /// The generator [`Self::state`] returned.
+    pub fn from_state(st: [u64; 6]) -> Self {
+        Self {
+            s: [st[0], st[1], st[2], st[3]],
+            spare: (st[4] != 0).then_some(st[5]),
+        }
+    }
+
     /// Standard normal (Marsaglia's polar method: two values per accepted pair, no trig).
     pub fn normal(&mut self) -> f64 {
         if let Some(bits) = self.spare.take() {
@@ -102,6 +124,16 @@ mod tests {
         let mut x = Rng::derive(7, 0);
         let mut y = Rng::derive(7, 1);
         assert_ne!(x.next_u64(), y.next_u64());
+    }
+
+    #[test]
+    fn state_round_trips_mid_normal_pair() {
+        let mut r = Rng::new(3);
+        r.normal(); // leaves a spare
+        let mut copy = Rng::from_state(r.state());
+        assert_eq!(copy, r);
+        assert_eq!(copy.normal(), r.normal());
+        assert_eq!(copy.next_u64(), r.next_u64());
     }
 
     #[test]

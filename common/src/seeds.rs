@@ -3,24 +3,26 @@
 
 use crate::Rng;
 
-const ACTOR: u64 = 1 << 32;
+const ACTING: u64 = 1 << 32;
 const EPISODE: u64 = 2 << 32;
 const REPLAY: u64 = 3 << 32;
 const LEARNER: u64 = 4 << 32;
 const EVAL: u64 = 5 << 32;
 
-/// Actor `actor`'s stream: action noise, policy selection, DIAYN skills.
-pub fn actor_stream(master: u64, actor: u32) -> Rng {
-    Rng::derive(master, ACTOR + actor as u64)
-}
-
-/// The env reset seed of episode `episode` of actor `actor`.
+/// The seed of episode `episode` of actor `actor`: its env reset and, through
+/// [`acting_stream`], its action noise, policy selection and DIAYN skill. An actor's
+/// state between episodes is thus just its episode index (what a resumed run restores).
 pub fn episode_seed(master: u64, actor: u32, episode: u64) -> u64 {
     Rng::derive(master ^ (EPISODE + actor as u64), episode).next_u64()
 }
 
+/// The acting stream of the episode reset from `episode_seed`.
+pub fn acting_stream(episode_seed: u64) -> Rng {
+    Rng::derive(episode_seed, ACTING)
+}
+
 /// A restarted actor's identity in the seed streams: generation 0 is the original
-/// process, each restart gets fresh streams (`actor_stream` and `episode_seed` of it).
+/// process, each restart gets fresh episode seeds.
 pub fn restarted(actor: u32, generation: u32) -> u32 {
     actor + generation * crate::ipc::MAX_ACTORS as u32
 }

@@ -43,7 +43,9 @@ pub struct Transition {
     /// The time limit: bootstrapping from s' continues.
     pub truncated: bool,
     pub acting: Acting,
-    pub _pad: u8,
+    /// The actor process's generation (restarts), with `actor` and `episode` naming the
+    /// episode this step belongs to.
+    pub generation: u8,
     pub actor: u32,
     /// Episode index within the actor, and step within the episode (0-based).
     pub episode: u32,
@@ -64,11 +66,34 @@ impl Default for Transition {
             terminal: false,
             truncated: false,
             acting: Acting::PLAIN,
-            _pad: 0,
+            generation: 0,
             actor: 0,
             episode: 0,
             step: 0,
         }
+    }
+}
+
+/// Which episode a transition belongs to: actor, process generation, episode index.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct EpisodeId {
+    pub actor: u32,
+    pub generation: u8,
+    pub episode: u32,
+}
+
+impl Transition {
+    pub fn episode_id(&self) -> EpisodeId {
+        EpisodeId {
+            actor: self.actor,
+            generation: self.generation,
+            episode: self.episode,
+        }
+    }
+
+    /// The last step of its episode (success, failure or time-out).
+    pub fn ends_episode(&self) -> bool {
+        self.terminal || self.truncated
     }
 }
 

@@ -21,6 +21,10 @@ pub enum Command {
         /// Name of the run directory (default: <task>-<method>-s<seed>-<time>).
         #[arg(long)]
         run_id: Option<String>,
+        /// Go on with the run in this directory from its latest checkpoint (its
+        /// config.toml, plus any --set).
+        #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["run_id", "config"])]
+        resume: Option<PathBuf>,
         #[arg(long)]
         json: bool,
     },
@@ -28,8 +32,20 @@ pub enum Command {
     Run {
         #[command(flatten)]
         config: ConfigArgs,
+        /// Go on from the run's latest checkpoint.
+        #[arg(long)]
+        resume: bool,
         #[arg(long)]
         json: bool,
+    },
+    /// Check that a run can be resumed (its config, latest checkpoint and CSVs) and print
+    /// the process generation each actor goes on with, one per line; exit 2 if not.
+    ResumeCheck {
+        /// runs/<run-id>
+        run_dir: PathBuf,
+        /// Overrides for the resumed run, as its launcher passes them.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
     },
     /// Evaluate a checkpoint's deployed policy deterministically (mean action).
     Eval {
@@ -112,17 +128,40 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::TrainLocal {
             config,
             run_id,
+            resume,
+            json,
+        } => {
+            let resuming = resume.is_some();
+            let (cfg, dir) = match resume {
+                Some(dir) => {
+                    let cfg = train_local::resume_config(&dir, &config.set)?;
+                    train_local::record_config(&cfg, &dir)?;
+                    (cfg, dir)
+                }
+                None => {
+                    let cfg = config.load()?;
+                    let dir = train_local::create_run_dir(&cfg, run_id.as_deref())?;
+                    (cfg, dir)
+                }
+            };
+            tracing::info!(run_dir = %dir.display(), method = cfg.algo.method.name(), task = cfg.run.task.name(), "training");
+            let report = train_local::train_local(&cfg, &dir, resuming)?;
+            print(&report, json)?;
+        }
+        Command::ResumeCheck { run_dir, set } => {
+            let cfg = train_local::resume_config(&run_dir, &set)?;
+            let (_, state, _) = train_local::Trainer::resume(&cfg, &run_dir)?;
+            for a in 0..cfg.runtime.actors as usize {
+                println!("{}", state.cut.generations[a]);
+            }
+        }
+        Command::Run {
+            config,
+            resume,
             json,
         } => {
             let cfg = config.load()?;
-            let dir = train_local::create_run_dir(&cfg, run_id.as_deref())?;
-            tracing::info!(run_dir = %dir.display(), method = cfg.algo.method.name(), task = cfg.run.task.name(), "training");
-            let report = train_local::train_local(&cfg, &dir)?;
-            print(&report, json)?;
-        }
-        Command::Run { config, json } => {
-            let cfg = config.load()?;
-            let (report, counters) = crate::runtime::run(&cfg)?;
+            let (report, counters) = crate::runtime::run(&cfg, resume)?;
             let counters_json = serde_json::to_string(&counters)?;
             cfg.write_counters("learner", &counters_json)?;
             tracing::info!(

@@ -10,6 +10,7 @@ use std::path::Path;
 pub struct Csv {
     out: BufWriter<File>,
     columns: usize,
+    rows: u64,
 }
 
 impl Csv {
@@ -20,7 +21,53 @@ impl Csv {
         Ok(Self {
             out,
             columns: header.len(),
+            rows: 0,
         })
+    }
+
+    /// Reopens a CSV of a resumed run for appending, keeping its header and first `rows`
+    /// rows (later rows were written after the checkpoint and are dropped). With `header`,
+    /// the file's header must be that one.
+    pub fn reopen(path: &Path, header: Option<&[&str]>, rows: u64) -> anyhow::Result<Self> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let mut lines = text.lines();
+        let head = lines.next().unwrap_or_default().to_string();
+        if let Some(h) = header {
+            anyhow::ensure!(
+                head == h.join(","),
+                "{}: header `{head}` differs from this run's `{}`",
+                path.display(),
+                h.join(",")
+            );
+        }
+        let kept: Vec<&str> = lines.take(rows as usize).collect();
+        anyhow::ensure!(
+            kept.len() as u64 == rows,
+            "{}: {} rows, the checkpoint needs {rows}",
+            path.display(),
+            kept.len()
+        );
+        let tmp = path.with_extension("csv.tmp");
+        let mut body = head.clone();
+        for line in &kept {
+            body.push('\n');
+            body.push_str(line);
+        }
+        body.push('\n');
+        std::fs::write(&tmp, body)?;
+        std::fs::rename(&tmp, path).with_context(|| format!("rewriting {}", path.display()))?;
+        let f = std::fs::OpenOptions::new().append(true).open(path)?;
+        Ok(Self {
+            out: BufWriter::new(f),
+            columns: head.split(',').count(),
+            rows,
+        })
+    }
+
+    /// Data rows written (the header not counted).
+    pub fn rows(&self) -> u64 {
+        self.rows
     }
 
     /// Appends one row (as many values as header columns).
@@ -32,6 +79,7 @@ impl Csv {
             self.columns
         );
         writeln!(self.out, "{}", values.join(","))?;
+        self.rows += 1;
         Ok(())
     }
 

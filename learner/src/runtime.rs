@@ -8,17 +8,20 @@
 //! `async` accounts every pending episode end but trains once per drain, so the ratio
 //! drops when the learner falls behind. Both measure the achieved ratio and policy lag.
 
-use crate::train_local::{create_run_dir, TrainReport, Trainer};
+use crate::train_local::{create_run_dir, record_config, TrainReport, Trainer};
 use actor::acting::{EpisodeSummary, PolicyWeights};
 use common::config::Mode;
 use common::ipc::UpdateConnections;
-use common::ipc::{self, Bus, ControlMsg, EpisodeMsg, Role, WeightsHeader, MAX_ACTORS};
+use common::ipc::{self, Bus, ControlMsg, Cut, EpisodeMsg, Role, SnapshotRequest, WeightsHeader};
+use common::transition::EpisodeId;
 use common::Config;
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
-/// What the learner counted.
-#[derive(Clone, Debug, Default, serde::Serialize)]
+/// What the learner counted (over the whole run: a resumed learner goes on from its
+/// checkpoint's figures).
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct LearnerCounters {
     pub episodes: u64,
     pub env_steps: u64,
@@ -29,13 +32,15 @@ pub struct LearnerCounters {
     /// Policy lag: the learner's version minus the version an episode acted with.
     pub mean_policy_lag: f64,
     pub max_policy_lag: u64,
-    /// Transitions the actors report published, and batches sampled.
-    pub published: u64,
+    pub policy_lag_sum: u64,
+    /// Transitions sampled, and episodes accounted per actor.
     pub sampled: u64,
-    pub per_actor_published: Vec<u64>,
     pub per_actor_episodes: Vec<u64>,
     /// Actor restarts seen (episodes from a new process generation).
     pub restarts: u64,
+    /// Full checkpoints written by this learner process, and the run's resumptions.
+    pub checkpoints: u64,
+    pub resumed: u64,
     pub wall_seconds: f64,
 }
 
@@ -51,42 +56,101 @@ fn weights_message(policies: &[PolicyWeights], header: &mut WeightsHeader) -> Ve
     payload
 }
 
-/// Runs the learner of `cfg` until `train.total_env_steps`, then shuts the run down.
-pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
+/// Runs the learner of `cfg` until `train.total_env_steps`, then shuts the run down; with
+/// `resume`, goes on from the run's latest full checkpoint.
+pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCounters)> {
     let start = Instant::now();
-    let run_dir = create_run_dir(cfg, Some(&cfg.runtime.run_id))?;
+    let mut c = LearnerCounters::default();
+    let (mut trainer, mut accounted) = if resume {
+        let run_dir = cfg.run_dir();
+        record_config(cfg, &run_dir)?;
+        let (trainer, state, dir) = Trainer::resume(cfg, &run_dir)?;
+        if !state.runtime.is_null() {
+            c = serde_json::from_value(state.runtime)?;
+        }
+        c.resumed += 1;
+        c.checkpoints = 0;
+        tracing::info!(episodes = trainer.counters().episodes, from = %dir.display(), "learner: resumed");
+        (trainer, state.cut)
+    } else {
+        (
+            Trainer::new(cfg, &create_run_dir(cfg, Some(&cfg.runtime.run_id))?)?,
+            Cut::default(),
+        )
+    };
+    c.per_actor_episodes.resize(cfg.runtime.actors as usize, 0);
     ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
     let bus = Bus::open(&cfg.runtime.run_id, "learner")?;
     let episodes = bus.episodes_subscriber()?;
     let client = bus.sample_client()?;
+    let snapshots = bus.snapshot_client()?;
     let control = bus.control_publisher()?;
     let listener = bus.listener(Role::Learner)?;
     let wake_actors = bus.notifier(Role::Actors)?;
     let wake_replay = bus.notifier(Role::Replay)?;
+    let timeout = Duration::from_secs_f64(cfg.runtime.peer_timeout);
 
-    let mut trainer = Trainer::new(cfg, &run_dir)?;
     let max_len: usize = trainer.policies().iter().map(|p| p.weights.len()).sum();
     let weights = bus.weights_publisher(max_len)?;
     let mut header = WeightsHeader::default();
-    let publish = |trainer: &Trainer, header: &mut WeightsHeader| -> anyhow::Result<()> {
-        let c = trainer.counters();
-        header.version = c.weight_version;
-        header.learner_steps = c.learner_steps;
-        header.env_steps = c.env_steps;
-        header.episodes = c.episodes;
-        let payload = weights_message(&trainer.policies(), header);
-        let sample = weights
-            .loan_slice_uninit(payload.len())
-            .map_err(|e| anyhow::anyhow!("loan weights: {e:?}"))?;
-        let mut sample = sample.write_from_slice(&payload);
-        *sample.user_header_mut() = *header;
-        sample
-            .send()
-            .map_err(|e| anyhow::anyhow!("send weights: {e:?}"))?;
-        let _ = wake_actors.notify();
+    let publish =
+        |trainer: &Trainer, accounted: &Cut, header: &mut WeightsHeader| -> anyhow::Result<()> {
+            let t = trainer.counters();
+            header.version = t.weight_version;
+            header.learner_steps = t.learner_steps;
+            header.env_steps = t.env_steps;
+            header.episodes = t.episodes;
+            header.accounted = *accounted;
+            let payload = weights_message(&trainer.policies(), header);
+            let sample = weights
+                .loan_slice_uninit(payload.len())
+                .map_err(|e| anyhow::anyhow!("loan weights: {e:?}"))?;
+            let mut sample = sample.write_from_slice(&payload);
+            *sample.user_header_mut() = *header;
+            sample
+                .send()
+                .map_err(|e| anyhow::anyhow!("send weights: {e:?}"))?;
+            let _ = wake_actors.notify();
+            Ok(())
+        };
+    // A full checkpoint: replay saves the transitions of the accounted episodes, then the
+    // learner its state beside them.
+    let checkpoint = |trainer: &mut Trainer,
+                      accounted: &Cut,
+                      c: &mut LearnerCounters|
+     -> anyhow::Result<()> {
+        let episodes = trainer.counters().episodes;
+        let pending = snapshots
+            .send_copy(SnapshotRequest {
+                checkpoint: episodes,
+                cut: *accounted,
+            })
+            .map_err(|e| anyhow::anyhow!("send snapshot request: {e:?}"))?;
+        let _ = wake_replay.notify();
+        let since = Instant::now();
+        let done = loop {
+            if let Some(r) = pending
+                .receive()
+                .map_err(|e| anyhow::anyhow!("receive snapshot response: {e:?}"))?
+            {
+                break *r.payload();
+            }
+            anyhow::ensure!(
+                since.elapsed() < timeout,
+                "learner: replay did not save its buffer for checkpoint {episodes} within {timeout:?}"
+            );
+            ipc::wait(&listener, Duration::from_millis(5));
+        };
+        anyhow::ensure!(
+            done.ok == 1,
+            "learner: replay could not save its buffer for checkpoint {episodes} (see logs/replay.log)"
+        );
+        c.checkpoints += 1;
+        c.wall_seconds = start.elapsed().as_secs_f64();
+        trainer.save_checkpoint(accounted, serde_json::to_value(&*c)?)?;
         Ok(())
     };
-    publish(&trainer, &mut header)?;
+    publish(&trainer, &accounted, &mut header)?;
     ipc::publish_copy(
         &control,
         ControlMsg {
@@ -98,15 +162,6 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
         &|| false,
     )?;
 
-    let timeout = Duration::from_secs_f64(cfg.runtime.peer_timeout);
-    let mut c = LearnerCounters {
-        per_actor_published: vec![0; MAX_ACTORS],
-        per_actor_episodes: vec![0; cfg.runtime.actors as usize],
-        ..Default::default()
-    };
-    let mut lag_sum = 0u64;
-    let mut generations = [0u32; MAX_ACTORS];
-    let mut published_base = [0u64; MAX_ACTORS];
     let mut pending: VecDeque<EpisodeMsg> = VecDeque::new();
     let mut last_heard = Instant::now();
     let result = (|| -> anyhow::Result<()> {
@@ -146,35 +201,31 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
                     a < cfg.runtime.actors as usize,
                     "episode from unknown actor {a}"
                 );
-                // A restarted actor (new generation) counts from zero again: keep what its
-                // earlier generations published.
-                if msg.generation > generations[a] {
-                    published_base[a] = c.per_actor_published[a];
-                    generations[a] = msg.generation;
-                    header.trained[a] = 0;
+                // A restarted actor (new generation) counts its episodes from zero.
+                if accounted.add(EpisodeId {
+                    actor: msg.actor,
+                    generation: msg.generation as u8,
+                    episode: msg.episode,
+                }) {
                     c.restarts += 1;
                 }
-                if msg.generation == generations[a] {
-                    c.per_actor_published[a] = published_base[a] + msg.published_total;
-                }
                 c.per_actor_episodes[a] += 1;
-                let published: u64 = c.per_actor_published.iter().sum();
-                let replay_len = (published as usize).min(cfg.replay.capacity);
                 let lag = trainer.counters().weight_version - msg.weight_version;
-                lag_sum += lag;
+                c.policy_lag_sum += lag;
                 c.max_policy_lag = c.max_policy_lag.max(lag);
                 let train = k + 1 == take;
                 let mut sampler = Sampler {
-                    bus: &bus,
                     client: &client,
                     listener: &listener,
                     wake_replay: &wake_replay,
                     batch: cfg.algo.batch_size,
                     timeout,
-                    min_inserted: published,
+                    after: accounted,
                     remaining: cfg.algo.gradient_steps,
                     pending: None,
                 };
+                let replay_len = (trainer.counters().env_steps as usize + msg.length as usize)
+                    .min(cfg.replay.capacity);
                 trainer.episode_end(
                     msg.actor,
                     &EpisodeSummary::from(&msg),
@@ -186,14 +237,20 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
                         Ok(())
                     },
                 )?;
-                if msg.generation == generations[a] {
-                    header.trained[a] = msg.episode + 1;
-                }
                 if trainer.done() {
                     break;
                 }
             }
-            publish(&trainer, &mut header)?;
+            // Checkpoint before the new weights go out: in lockstep no actor has started
+            // an episode past the checkpoint yet.
+            if trainer.checkpoint_due() {
+                checkpoint(&mut trainer, &accounted, &mut c)?;
+            }
+            publish(&trainer, &accounted, &mut header)?;
+        }
+        // The end of the run, or an interruption: save it as it stands.
+        if trainer.checkpoint_pending() {
+            checkpoint(&mut trainer, &accounted, &mut c)?;
         }
         Ok(())
     })();
@@ -218,9 +275,7 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
     c.learner_steps = t.learner_steps;
     c.weight_version = t.weight_version;
     c.gradient_steps_per_episode = t.learner_steps as f64 / t.episodes.max(1) as f64;
-    c.mean_policy_lag = lag_sum as f64 / t.episodes.max(1) as f64;
-    c.per_actor_published.truncate(cfg.runtime.actors as usize);
-    c.published = c.per_actor_published.iter().sum();
+    c.mean_policy_lag = c.policy_lag_sum as f64 / t.episodes.max(1) as f64;
     let report = trainer.finish()?;
     c.wall_seconds = start.elapsed().as_secs_f64();
     Ok((report, c))
@@ -231,14 +286,13 @@ pub fn run(cfg: &Config) -> anyhow::Result<(TrainReport, LearnerCounters)> {
 /// learner computes. Requests are served in order from replay's one seeded stream, so
 /// the batches are the same as without the overlap.
 struct Sampler<'a> {
-    bus: &'a Bus,
     client: &'a ipc::SampleClient,
     listener: &'a ipc::Listener,
     wake_replay: &'a ipc::Notifier,
     batch: usize,
     timeout: Duration,
-    /// Replay must hold at least these (all published up to this episode end) first.
-    min_inserted: u64,
+    /// Replay must hold these episodes (all accounted up to this episode end) first.
+    after: Cut,
     /// Batches of this block still to hand out, and the request in flight.
     remaining: u32,
     pending: Option<ipc::PendingSample>,
@@ -249,7 +303,7 @@ impl Sampler<'_> {
         let request = ipc::SampleRequest {
             batch: self.batch as u32,
             _pad: 0,
-            min_inserted: self.min_inserted,
+            after: self.after,
         };
         let pending = self
             .client
@@ -276,10 +330,6 @@ impl Sampler<'_> {
                 out.extend_from_slice(response.payload());
                 break;
             }
-            anyhow::ensure!(
-                !self.bus.terminated(),
-                "learner: interrupted while waiting for replay"
-            );
             anyhow::ensure!(
                 since.elapsed() < self.timeout,
                 "learner: no sample from replay for {:?}",

@@ -11,7 +11,11 @@ use crate::metrics::{Csv, Means};
 use actor::acting::{run_episode, Agent, EpisodeSummary, PolicyWeights};
 use actor::env;
 use anyhow::Context;
-use common::{seeds, Config, Transition};
+use common::cli::BadInput;
+use common::config::NonFinite;
+use common::ipc::Cut;
+use common::transition::EpisodeId;
+use common::{checkpoints, seeds, Config, Transition};
 use replay::ReplayBuffer;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -39,6 +43,8 @@ pub struct TrainReport {
     /// Mean return and success rate of the last 20 training episodes.
     pub recent_return: f64,
     pub recent_success: f64,
+    /// Update blocks dropped for a non-finite value (`train.on_non_finite = "skip"`).
+    pub skipped_blocks: u64,
     pub final_eval: EvalReport,
 }
 
@@ -76,7 +82,7 @@ pub fn evaluate(
 ) -> anyhow::Result<EvalReport> {
     let mut env = env::make(cfg.run.task, &cfg.env);
     let spec = env.spec().clone();
-    let mut agent = Agent::new(cfg, &spec, seeds::actor_stream(cfg.run.seed, u32::MAX));
+    let mut agent = Agent::new(cfg, &spec);
     agent.set_weights(0, policies)?;
     let mut r = EvalReport {
         episodes,
@@ -90,7 +96,11 @@ pub fn evaluate(
             seed,
             1.0,
             true,
-            (u32::MAX, e),
+            EpisodeId {
+                actor: u32::MAX,
+                generation: 0,
+                episode: e,
+            },
             |_, _| {},
         );
         r.success_rate += s.success as u32 as f64;
@@ -136,6 +146,38 @@ pub fn create_run_dir(cfg: &Config, run_id: Option<&str>) -> anyhow::Result<Path
     Ok(dir)
 }
 
+/// The config of the run in `run_dir` (its `config.toml`) with the `--set` overrides of a
+/// resumption; the run directory stays `run_dir`.
+pub fn resume_config(run_dir: &Path, set: &[String]) -> anyhow::Result<Config> {
+    let mut cfg = Config::load(Some(&run_dir.join("config.toml")), set)?;
+    let name = |p: Option<&std::ffi::OsStr>| p.and_then(|n| n.to_str()).map(str::to_string);
+    cfg.runtime.run_id = name(run_dir.file_name())
+        .ok_or_else(|| BadInput(format!("{}: not a run directory", run_dir.display())))?;
+    cfg.train.runs_dir = run_dir
+        .parent()
+        .map(|p| p.display().to_string())
+        .unwrap_or_default();
+    Ok(cfg)
+}
+
+/// On resuming the run in `run_dir`: `config.toml` becomes the config resumed with (when
+/// `--set` changed it, the earlier one is kept as `config.<n>.toml`).
+pub fn record_config(cfg: &Config, run_dir: &Path) -> anyhow::Result<()> {
+    let path = run_dir.join("config.toml");
+    let text = cfg.to_toml();
+    if std::fs::read_to_string(&path).ok().as_deref() != Some(text.as_str()) {
+        let kept = (1..)
+            .map(|n| run_dir.join(format!("config.{n}.toml")))
+            .find(|p| !p.exists())
+            .expect("a free name");
+        if path.exists() {
+            std::fs::rename(&path, &kept)?;
+        }
+        std::fs::write(&path, text)?;
+    }
+    Ok(())
+}
+
 fn fmt(x: f64) -> String {
     format!("{x:.6}")
 }
@@ -170,6 +212,21 @@ fn network_of(stat: &str) -> &'static str {
     }
 }
 
+/// Names the policy with a non-finite weight, if any.
+fn non_finite_policy(policies: &[ExportedPolicy], learner_steps: u64) -> Option<String> {
+    let i = policies
+        .iter()
+        .position(|p| p.weights.iter().any(|w| !w.is_finite()))?;
+    let name = if policies.len() > 1 {
+        ["pi_s", "pi_z"][i.min(1)]
+    } else {
+        "the policy"
+    };
+    Some(format!(
+        "non-finite weights of {name} after learner step {learner_steps}"
+    ))
+}
+
 /// The learner side of a run, whatever feeds it: the gradient steps after each episode
 /// end, the metrics, the evaluations and the final checkpoint. `train_local` feeds it from
 /// an in-process env and replay buffer, the distributed learner from the IPC services.
@@ -189,6 +246,27 @@ pub struct Trainer {
     start: Instant,
     learner_time: f64,
     last_progress: Instant,
+    /// Episodes at the last full checkpoint.
+    last_checkpoint: u64,
+    /// Update blocks dropped for a non-finite value (`train.on_non_finite = "skip"`), in
+    /// all and in a row.
+    skipped_blocks: u64,
+    skips_in_a_row: u32,
+}
+
+/// What a full checkpoint holds beyond the learner's tensors (`resume.json`).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct ResumeState {
+    /// The episodes trained on: the checkpoint's replay buffer holds exactly their
+    /// transitions, and each actor goes on after them.
+    pub cut: Cut,
+    /// Data rows of episodes.csv, updates.csv and eval.csv at the checkpoint.
+    pub rows: [u64; 3],
+    /// (return, success) of the last episodes, for the progress figures.
+    pub recent: Vec<(f64, bool)>,
+    pub skipped_blocks: u64,
+    /// The runtime's own counters (the distributed learner's lag and restart figures).
+    pub runtime: serde_json::Value,
 }
 
 /// What `progress.json` in a run directory says (rewritten about once a second), for
@@ -207,42 +285,96 @@ pub struct Progress {
     pub done: bool,
 }
 
+/// The columns of episodes.csv for an env of `spec`.
+fn episode_columns(spec: &env::EnvSpec) -> Vec<&'static str> {
+    let mut header = vec!["actor", "episode", "env_steps", "return"];
+    header.extend(spec.term_names);
+    header.extend([
+        "success",
+        "failure",
+        "timeout",
+        "length",
+        "heuristic_steps",
+        "epsilon",
+        "weight_version",
+        "learner_steps",
+    ]);
+    header
+}
+
+const EVAL_COLUMNS: [&str; 6] = [
+    "episode",
+    "env_steps",
+    "learner_steps",
+    "success_rate",
+    "mean_return",
+    "mean_length",
+];
+
 impl Trainer {
+    /// A trainer for a new run in `run_dir`.
     pub fn new(cfg: &Config, run_dir: &Path) -> anyhow::Result<Self> {
+        let spec = env::make(cfg.run.task, &cfg.env).spec().clone();
+        let episodes_csv = Csv::create(&run_dir.join("episodes.csv"), &episode_columns(&spec))?;
+        let eval_csv = Csv::create(&run_dir.join("eval.csv"), &EVAL_COLUMNS)?;
+        Ok(Self::with_files(
+            cfg,
+            run_dir,
+            &spec,
+            episodes_csv,
+            None,
+            eval_csv,
+        ))
+    }
+
+    /// The trainer of the run in `run_dir` as its latest full checkpoint left it: the
+    /// learner's state, the counters, and the CSVs cut back to the checkpoint's rows.
+    /// Returns what else the checkpoint holds. A missing checkpoint or one of another
+    /// method or layout is bad input.
+    pub fn resume(cfg: &Config, run_dir: &Path) -> anyhow::Result<(Self, ResumeState, PathBuf)> {
+        let dir = checkpoints::latest(run_dir)?;
+        let state_path = dir.join("resume.json");
+        let text = std::fs::read_to_string(&state_path)
+            .map_err(|e| BadInput(format!("{}: {e}", state_path.display())))?;
+        let state: ResumeState = serde_json::from_str(&text)
+            .map_err(|e| BadInput(format!("{}: {e}", state_path.display())))?;
+        let spec = env::make(cfg.run.task, &cfg.env).spec().clone();
+        let reopen = |name: &str, header: Option<&[&str]>, rows: u64| {
+            Csv::reopen(&run_dir.join(name), header, rows).map_err(|e| BadInput(format!("{e:#}")))
+        };
+        let [episode_rows, update_rows, eval_rows] = state.rows;
+        let episodes_csv = reopen("episodes.csv", Some(&episode_columns(&spec)), episode_rows)?;
+        let updates_csv = match update_rows {
+            0 => None,
+            n => Some(reopen("updates.csv", None, n)?),
+        };
+        let eval_csv = reopen("eval.csv", Some(&EVAL_COLUMNS), eval_rows)?;
+        let mut t = Self::with_files(cfg, run_dir, &spec, episodes_csv, updates_csv, eval_csv);
+        t.counters = checkpoint::load(&dir.join("learner.safetensors"), t.learner.as_mut())
+            .map_err(|e| BadInput(format!("{e:#}")))?;
+        t.recent = state.recent.iter().copied().collect();
+        t.skipped_blocks = state.skipped_blocks;
+        t.last_checkpoint = t.counters.episodes;
+        Ok((t, state, dir))
+    }
+
+    fn with_files(
+        cfg: &Config,
+        run_dir: &Path,
+        spec: &env::EnvSpec,
+        episodes_csv: Csv,
+        updates_csv: Option<Csv>,
+        eval_csv: Csv,
+    ) -> Self {
         tch::set_num_threads(cfg.train.threads as i32);
-        let env = env::make(cfg.run.task, &cfg.env);
-        let spec = env.spec().clone();
-        let dims = dims(cfg, &spec);
-        let learner = methods::build(cfg, dims, seeds::learner_seed(cfg.run.seed));
-        let mut header = vec!["actor", "episode", "env_steps", "return"];
-        header.extend(spec.term_names);
-        header.extend([
-            "success",
-            "failure",
-            "timeout",
-            "length",
-            "heuristic_steps",
-            "epsilon",
-            "weight_version",
-            "learner_steps",
-        ]);
-        Ok(Self {
-            episodes_csv: Csv::create(&run_dir.join("episodes.csv"), &header)?,
-            eval_csv: Csv::create(
-                &run_dir.join("eval.csv"),
-                &[
-                    "episode",
-                    "env_steps",
-                    "learner_steps",
-                    "success_rate",
-                    "mean_return",
-                    "mean_length",
-                ],
-            )?,
-            updates_csv: None,
+        let dims = dims(cfg, spec);
+        Self {
+            episodes_csv,
+            eval_csv,
+            updates_csv,
             cfg: cfg.clone(),
             run_dir: run_dir.to_path_buf(),
-            learner,
+            learner: methods::build(cfg, dims, seeds::learner_seed(cfg.run.seed)),
             dims,
             term_count: spec.term_names.len(),
             counters: Counters::default(),
@@ -252,7 +384,76 @@ impl Trainer {
             start: Instant::now(),
             learner_time: 0.0,
             last_progress: Instant::now(),
-        })
+            last_checkpoint: 0,
+            skipped_blocks: 0,
+            skips_in_a_row: 0,
+        }
+    }
+
+    /// Whether a periodic full checkpoint is due (`train.checkpoint_every`).
+    pub fn checkpoint_due(&self) -> bool {
+        let every = self.cfg.train.checkpoint_every as u64;
+        every > 0 && self.counters.episodes >= self.last_checkpoint + every
+    }
+
+    /// Whether episodes were accounted since the last full checkpoint.
+    pub fn checkpoint_pending(&self) -> bool {
+        self.counters.episodes > self.last_checkpoint
+    }
+
+    /// The directory of a full checkpoint taken now; replay's `replay.bin` goes there
+    /// before [`Self::save_checkpoint`].
+    pub fn checkpoint_dir(&self) -> PathBuf {
+        checkpoints::dir(&self.run_dir, self.counters.episodes)
+    }
+
+    /// Completes the full checkpoint in [`Self::checkpoint_dir`] (whose `replay.bin`
+    /// holds the transitions of `cut`): the learner's state and `resume.json`, then makes it
+    /// the latest.
+    pub fn save_checkpoint(
+        &mut self,
+        cut: &Cut,
+        runtime: serde_json::Value,
+    ) -> anyhow::Result<PathBuf> {
+        let dir = self.checkpoint_dir();
+        anyhow::ensure!(
+            dir.join("replay.bin").exists(),
+            "checkpoint {}: replay.bin is missing",
+            dir.display()
+        );
+        self.episodes_csv.flush()?;
+        self.eval_csv.flush()?;
+        if let Some(u) = self.updates_csv.as_mut() {
+            u.flush()?;
+        }
+        checkpoint::save(
+            &dir.join("learner.safetensors"),
+            self.learner.as_ref(),
+            self.counters,
+        )?;
+        let state = ResumeState {
+            cut: *cut,
+            rows: [
+                self.episodes_csv.rows(),
+                self.updates_csv.as_ref().map_or(0, Csv::rows),
+                self.eval_csv.rows(),
+            ],
+            recent: self.recent.iter().copied().collect(),
+            skipped_blocks: self.skipped_blocks,
+            runtime,
+        };
+        let tmp = dir.join("resume.json.tmp");
+        std::fs::write(&tmp, serde_json::to_string_pretty(&state)?)?;
+        std::fs::rename(&tmp, dir.join("resume.json"))?;
+        checkpoints::commit(
+            &self.run_dir,
+            self.counters.episodes,
+            self.cfg.train.keep_checkpoints as usize,
+        )
+        .with_context(|| format!("committing checkpoint {}", dir.display()))?;
+        self.last_checkpoint = self.counters.episodes;
+        tracing::info!(episodes = self.counters.episodes, dir = %dir.display(), "checkpoint");
+        Ok(dir)
     }
 
     pub fn counters(&self) -> Counters {
@@ -292,51 +493,76 @@ impl Trainer {
         c.env_steps += ep.length as u64;
         c.episodes += 1;
         let update = train && replay_len >= cfg.algo.min_replay && cfg.algo.gradient_steps > 0;
+        let mut updated = false;
         if update {
             let t0 = Instant::now();
+            let before_steps = c.learner_steps;
+            let skip = cfg.train.on_non_finite == NonFinite::Skip;
+            let good = skip.then(|| self.learner.state());
+            let mut fault: Option<String> = None;
             for _ in 0..cfg.algo.gradient_steps {
                 sample(&mut self.batch)?;
+                if fault.is_some() {
+                    // The rest of a skipped block is drawn (replay's stream goes on as
+                    // always) but not trained on.
+                    continue;
+                }
                 let stats = self.learner.update(&Batch::new(&self.batch, &self.dims));
                 if let Some((name, v)) = stats.iter().find(|(_, v)| !v.is_finite()) {
-                    anyhow::bail!(
-                        "non-finite {name} = {v} ({}) at learner step {}: stopping, nothing is broadcast",
+                    fault = Some(format!(
+                        "non-finite {name} = {v} ({}) at learner step {}",
                         network_of(name),
                         c.learner_steps
-                    );
+                    ));
+                    continue;
                 }
                 self.means.add(&stats);
                 c.learner_steps += 1;
             }
-            let policies = self.learner.policies();
-            if let Some(i) = policies
-                .iter()
-                .position(|p| p.weights.iter().any(|w| !w.is_finite()))
-            {
-                let name = if policies.len() > 1 {
-                    ["pi_s", "pi_z"][i.min(1)]
-                } else {
-                    "the policy"
-                };
-                anyhow::bail!(
-                    "non-finite weights of {name} after learner step {}: stopping, nothing is broadcast",
-                    c.learner_steps
-                );
+            if fault.is_none() {
+                fault = non_finite_policy(&self.learner.policies(), c.learner_steps);
             }
-            c.weight_version += 1;
             self.learner_time += t0.elapsed().as_secs_f64();
-            if self.updates_csv.is_none() {
-                let mut h = vec!["episode", "learner_steps", "weight_version"];
-                h.extend(self.means.names());
-                self.updates_csv = Some(Csv::create(&self.run_dir.join("updates.csv"), &h)?);
-            }
-            let mut row = vec![
-                c.episodes.to_string(),
-                c.learner_steps.to_string(),
-                c.weight_version.to_string(),
-            ];
-            row.extend(self.means.take().into_iter().map(fmt));
-            if let Some(u) = self.updates_csv.as_mut() {
-                u.row(&row)?;
+            match (fault, good) {
+                (None, _) => {
+                    updated = true;
+                    self.skips_in_a_row = 0;
+                    c.weight_version += 1;
+                    if self.updates_csv.is_none() {
+                        let mut h = vec!["episode", "learner_steps", "weight_version"];
+                        h.extend(self.means.names());
+                        self.updates_csv =
+                            Some(Csv::create(&self.run_dir.join("updates.csv"), &h)?);
+                    }
+                    let mut row = vec![
+                        c.episodes.to_string(),
+                        c.learner_steps.to_string(),
+                        c.weight_version.to_string(),
+                    ];
+                    row.extend(self.means.take().into_iter().map(fmt));
+                    if let Some(u) = self.updates_csv.as_mut() {
+                        u.row(&row)?;
+                    }
+                }
+                (Some(fault), None) => {
+                    anyhow::bail!("{fault}: stopping, nothing is broadcast")
+                }
+                (Some(fault), Some(good)) => {
+                    self.learner.load(&good.into_iter().collect())?;
+                    self.means.take();
+                    c.learner_steps = before_steps;
+                    self.skipped_blocks += 1;
+                    self.skips_in_a_row += 1;
+                    let max = cfg.train.max_skipped_blocks;
+                    anyhow::ensure!(
+                        self.skips_in_a_row < max,
+                        "{fault}: {max} update blocks in a row skipped (train.max_skipped_blocks): stopping, nothing is broadcast"
+                    );
+                    tracing::warn!(
+                        "{fault}: update block skipped, the learner is back to its state before it ({} in a row)",
+                        self.skips_in_a_row
+                    );
+                }
             }
         }
 
@@ -390,7 +616,7 @@ impl Trainer {
                 "training"
             );
         }
-        Ok(update)
+        Ok(updated)
     }
 
     /// Rewrites `progress.json` (atomically: tmp file, then rename).
@@ -469,6 +695,7 @@ impl Trainer {
             learner_seconds: self.learner_time,
             recent_return,
             recent_success,
+            skipped_blocks: self.skipped_blocks,
             final_eval,
         };
         std::fs::write(
@@ -479,16 +706,40 @@ impl Trainer {
     }
 }
 
-/// Trains `cfg` in this process, writing metrics and the final checkpoint to `run_dir`.
-pub fn train_local(cfg: &Config, run_dir: &Path) -> anyhow::Result<TrainReport> {
+/// Trains `cfg` in this process, writing metrics and full checkpoints to `run_dir`; with
+/// `resume`, goes on from the run's latest checkpoint.
+pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result<TrainReport> {
     let master = cfg.run.seed;
-    let mut trainer = Trainer::new(cfg, run_dir)?;
+    let (mut trainer, mut replay, mut replay_rng) = if resume {
+        let (trainer, _, dir) = Trainer::resume(cfg, run_dir)?;
+        let snapshot = replay::snapshot::read(&dir.join("replay.bin"))
+            .map_err(|e| BadInput(format!("{e:#}")))?;
+        let (buffer, rng, _) = snapshot.into_buffer(cfg.replay.capacity);
+        (trainer, buffer, rng)
+    } else {
+        (
+            Trainer::new(cfg, run_dir)?,
+            ReplayBuffer::<Transition>::new(cfg.replay.capacity),
+            seeds::replay_stream(master),
+        )
+    };
     let mut env = env::make(cfg.run.task, &cfg.env);
     let spec = env.spec().clone();
-    let mut agent = Agent::new(cfg, &spec, seeds::actor_stream(master, 0));
-    agent.set_weights(0, trainer.policies())?;
-    let mut replay = ReplayBuffer::<Transition>::new(cfg.replay.capacity);
-    let mut replay_rng = seeds::replay_stream(master);
+    let mut agent = Agent::new(cfg, &spec);
+    agent.set_weights(trainer.counters().weight_version, trainer.policies())?;
+    // One actor: the episodes trained on are its first `episodes`.
+    let checkpoint = |trainer: &mut Trainer,
+                      replay: &ReplayBuffer<Transition>,
+                      rng: &common::Rng|
+     -> anyhow::Result<()> {
+        let mut cut = Cut::default();
+        cut.episodes[0] = trainer.counters().episodes as u32;
+        let dir = trainer.checkpoint_dir();
+        std::fs::create_dir_all(&dir)?;
+        replay::snapshot::write(&dir.join("replay.bin"), replay, rng, &cut)?;
+        trainer.save_checkpoint(&cut, serde_json::Value::Null)?;
+        Ok(())
+    };
     while !trainer.done() {
         let episode = trainer.counters().episodes;
         let seed = seeds::episode_seed(master, 0, episode);
@@ -498,7 +749,11 @@ pub fn train_local(cfg: &Config, run_dir: &Path) -> anyhow::Result<TrainReport> 
             seed,
             trainer.fraction(),
             false,
-            (0, episode as u32),
+            EpisodeId {
+                actor: 0,
+                generation: 0,
+                episode: episode as u32,
+            },
             |t, _| {
                 replay.push(*t);
             },
@@ -511,6 +766,12 @@ pub fn train_local(cfg: &Config, run_dir: &Path) -> anyhow::Result<TrainReport> 
         if updated {
             agent.set_weights(trainer.counters().weight_version, trainer.policies())?;
         }
+        if trainer.checkpoint_due() {
+            checkpoint(&mut trainer, &replay, &replay_rng)?;
+        }
+    }
+    if trainer.checkpoint_pending() {
+        checkpoint(&mut trainer, &replay, &replay_rng)?;
     }
     trainer.finish()
 }

@@ -20,7 +20,7 @@ fn config(file: &str, sets: &[&str]) -> (Config, PathBuf) {
 
 fn train(cfg: &Config, id: &str) -> (TrainReport, PathBuf) {
     let dir = create_run_dir(cfg, Some(id)).unwrap();
-    (train_local(cfg, &dir).unwrap(), dir)
+    (train_local(cfg, &dir, false).unwrap(), dir)
 }
 
 fn eval_returns(dir: &std::path::Path) -> Vec<f64> {

@@ -181,8 +181,7 @@ pub fn bench_peer(cfg: &Config, role: &str, count: u64, index: u32) -> anyhow::R
                 let pending = client
                     .send_copy(SampleRequest {
                         batch: 256,
-                        _pad: 0,
-                        min_inserted: 0,
+                        ..Default::default()
                     })
                     .map_err(|e| anyhow::anyhow!("{e:?}"))?;
                 let _ = wake.notify();

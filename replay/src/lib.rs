@@ -5,6 +5,8 @@
 pub mod bench;
 pub mod bench_ipc;
 pub mod buffer;
+pub mod episodes;
 pub mod service;
+pub mod snapshot;
 
 pub use buffer::ReplayBuffer;

@@ -20,6 +20,9 @@ enum Command {
         /// Sleep this many microseconds per received slice (tests a slow consumer).
         #[arg(long, default_value_t = 0)]
         slow_us: u64,
+        /// Start from the buffer of the run's latest checkpoint (a resumed run).
+        #[arg(long)]
+        resume: bool,
     },
     /// Transitions/s from 1 and 2 publisher processes into replay (no loss), and the
     /// latency of a 256-batch sample request.
@@ -57,14 +60,19 @@ enum Command {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Run { config, slow_us } => {
+        Command::Run {
+            config,
+            slow_us,
+            resume,
+        } => {
             let cfg = config.load()?;
-            let c = replay::service::run(&cfg, std::time::Duration::from_micros(slow_us))?;
+            let c = replay::service::run(&cfg, std::time::Duration::from_micros(slow_us), resume)?;
             let json = serde_json::to_string(&c)?;
             cfg.write_counters("replay", &json)?;
             tracing::info!(
                 received = c.received,
                 inserted = c.inserted,
+                discarded = c.discarded,
                 sampled = c.sampled,
                 "replay done"
             );

@@ -1,49 +1,71 @@
-//! `replay run`: the replay process. Owns the FIFO buffer, inserts every transition the
-//! actors publish, and answers the learner's sample requests with one batch each, written
-//! straight into the response's shared memory.
+//! `replay run`: the replay process. Owns the FIFO buffer, inserts every episode the
+//! actors publish (whole episodes only), answers the learner's sample requests with one
+//! batch each, written straight into the response's shared memory, and saves the buffer
+//! into the learner's checkpoints when asked.
 
-use crate::ReplayBuffer;
-use common::ipc::{self, Bus, ControlMsg, IpcError, Role};
-use common::{seeds, Config, Transition};
+use crate::episodes::Assembler;
+use crate::{snapshot, ReplayBuffer};
+use common::ipc::{self, Bus, ControlMsg, Cut, IpcError, Role, SnapshotDone};
+use common::{checkpoints, seeds, Config, Transition};
 use std::time::{Duration, Instant};
 
 /// How long the replay process keeps serving after a termination signal.
 const SIGNAL_GRACE: Duration = Duration::from_secs(20);
 
-/// What the replay process counted; `inserted - len` were evicted (FIFO), nothing else
-/// leaves the buffer.
+/// What the replay process counted; `inserted - len` were evicted (FIFO), and
+/// `discarded` were the steps of episodes that never completed (an actor killed between
+/// two slices); nothing else leaves the buffer.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct ReplayCounters {
     pub received: u64,
     pub inserted: u64,
+    pub discarded: u64,
     pub sampled: u64,
     pub requests: u64,
+    /// Transitions loaded from the checkpoint of a resumed run, and snapshots written.
+    pub restored: u64,
+    pub snapshots: u64,
     pub len: usize,
     /// Per actor, transitions received.
     pub per_actor: Vec<u64>,
 }
 
-/// Serves the run of `cfg` until the learner's shutdown (or a termination signal).
-/// `slow` adds a delay per received slice (for the slow-consumer test).
-pub fn run(cfg: &Config, slow: Duration) -> anyhow::Result<ReplayCounters> {
+/// Serves the run of `cfg` until the learner's shutdown (or a termination signal); with
+/// `resume`, from the buffer of the run's latest checkpoint. `slow` adds a delay per
+/// received slice (for the slow-consumer test).
+pub fn run(cfg: &Config, slow: Duration, resume: bool) -> anyhow::Result<ReplayCounters> {
+    let mut c = ReplayCounters {
+        per_actor: vec![0; cfg.runtime.actors as usize],
+        ..Default::default()
+    };
+    let (mut buffer, mut rng, inserted) = if resume {
+        let path = checkpoints::latest(&cfg.run_dir())?.join("replay.bin");
+        let snapshot = snapshot::read(&path)?;
+        c.restored = snapshot.transitions.len() as u64;
+        tracing::info!(transitions = c.restored, from = %path.display(), "replay: resumed");
+        snapshot.into_buffer(cfg.replay.capacity)
+    } else {
+        (
+            ReplayBuffer::<Transition>::new(cfg.replay.capacity),
+            seeds::replay_stream(cfg.run.seed),
+            Cut::default(),
+        )
+    };
+    let mut episodes = Assembler::new(inserted);
     ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
     let bus = Bus::open(&cfg.runtime.run_id, "replay")?;
     ipc::cleanup_stale(&bus);
     let transitions = bus.transitions_subscriber()?;
     let server = bus.sample_server(cfg.algo.batch_size)?;
+    let snapshots = bus.snapshot_server()?;
     let control = bus.control_subscriber()?;
     let listener = bus.listener(Role::Replay)?;
     let wake_learner = bus.notifier(Role::Learner)?;
-    let mut buffer = ReplayBuffer::<Transition>::new(cfg.replay.capacity);
-    let mut rng = seeds::replay_stream(cfg.run.seed);
-    let mut c = ReplayCounters {
-        per_actor: vec![0; cfg.runtime.actors as usize],
-        ..Default::default()
-    };
     let mut batch = Vec::with_capacity(cfg.algo.batch_size);
     let timeout = Duration::from_secs_f64(cfg.runtime.peer_timeout);
 
     let drain = |buffer: &mut ReplayBuffer<Transition>,
+                 episodes: &mut Assembler,
                  c: &mut ReplayCounters|
      -> Result<usize, IpcError> {
         let mut n = 0;
@@ -51,43 +73,54 @@ pub fn run(cfg: &Config, slow: Duration) -> anyhow::Result<ReplayCounters> {
             what: "receive transitions".into(),
             detail: format!("{e:?}"),
         })? {
-            for t in sample.payload() {
-                buffer.push(*t);
-                if let Some(a) = c.per_actor.get_mut(t.actor as usize) {
-                    *a += 1;
-                }
+            let slice = sample.payload();
+            if let Some(a) = slice
+                .first()
+                .and_then(|t| c.per_actor.get_mut(t.actor as usize))
+            {
+                *a += slice.len() as u64;
             }
-            n += sample.payload().len();
+            let r = episodes.accept(slice, buffer);
+            c.inserted += r.inserted as u64;
+            c.discarded += r.discarded as u64;
+            n += slice.len();
             if !slow.is_zero() {
                 std::thread::sleep(slow);
             }
         }
         c.received += n as u64;
-        c.inserted += n as u64;
         Ok(n)
+    };
+    // Waits until every episode of `cut` is in the buffer.
+    let wait_for = |cut: &Cut,
+                    buffer: &mut ReplayBuffer<Transition>,
+                    episodes: &mut Assembler,
+                    c: &mut ReplayCounters|
+     -> anyhow::Result<()> {
+        let since = Instant::now();
+        while !episodes.inserted.contains(cut) {
+            if drain(buffer, episodes, c)? == 0 {
+                anyhow::ensure!(
+                    since.elapsed() < timeout,
+                    "replay: the learner needs episodes not yet received ({} transitions inserted): actors silent for {timeout:?}",
+                    c.inserted
+                );
+                ipc::wait(&listener, Duration::from_millis(5));
+            }
+        }
+        Ok(())
     };
 
     let mut signalled: Option<Instant> = None;
     loop {
-        drain(&mut buffer, &mut c)?;
+        drain(&mut buffer, &mut episodes, &mut c)?;
         while let Some(request) = server
             .receive()
             .map_err(|e| anyhow::anyhow!("receive sample request: {e:?}"))?
         {
             let want = *request.payload();
-            // The episode that triggered this update must be in the buffer first.
-            let since = Instant::now();
-            while c.inserted < want.min_inserted {
-                if drain(&mut buffer, &mut c)? == 0 {
-                    anyhow::ensure!(
-                        since.elapsed() < timeout,
-                        "replay: {} transitions inserted, the learner needs {}: actors silent for {timeout:?}",
-                        c.inserted,
-                        want.min_inserted
-                    );
-                    ipc::wait(&listener, Duration::from_millis(5));
-                }
-            }
+            // The episodes that triggered this update must be in the buffer first.
+            wait_for(&want.after, &mut buffer, &mut episodes, &mut c)?;
             buffer.sample_into(&mut rng, want.batch as usize, &mut batch);
             let response = request
                 .loan_slice_uninit(batch.len())
@@ -99,6 +132,38 @@ pub fn run(cfg: &Config, slow: Duration) -> anyhow::Result<ReplayCounters> {
             let _ = wake_learner.notify();
             c.sampled += batch.len() as u64;
             c.requests += 1;
+        }
+        while let Some(request) = snapshots
+            .receive()
+            .map_err(|e| anyhow::anyhow!("receive snapshot request: {e:?}"))?
+        {
+            let want = *request.payload();
+            wait_for(&want.cut, &mut buffer, &mut episodes, &mut c)?;
+            let dir = checkpoints::dir(&cfg.run_dir(), want.checkpoint);
+            let written = std::fs::create_dir_all(&dir)
+                .map_err(anyhow::Error::from)
+                .and_then(|_| snapshot::write(&dir.join("replay.bin"), &buffer, &rng, &want.cut));
+            let done = match written {
+                Ok(n) => {
+                    c.snapshots += 1;
+                    SnapshotDone {
+                        transitions: n,
+                        ok: 1,
+                        _pad: 0,
+                    }
+                }
+                Err(e) => {
+                    tracing::error!(
+                        "replay: saving the snapshot in {} failed: {e:#}",
+                        dir.display()
+                    );
+                    SnapshotDone::default()
+                }
+            };
+            request
+                .send_copy(done)
+                .map_err(|e| anyhow::anyhow!("send snapshot response: {e:?}"))?;
+            let _ = wake_learner.notify();
         }
         let mut shutdown = false;
         while let Some(m) = control
@@ -113,7 +178,7 @@ pub fn run(cfg: &Config, slow: Duration) -> anyhow::Result<ReplayCounters> {
             signalled = Some(Instant::now());
         }
         if shutdown || signalled.is_some_and(|t| t.elapsed() > SIGNAL_GRACE) {
-            drain(&mut buffer, &mut c)?;
+            drain(&mut buffer, &mut episodes, &mut c)?;
             break;
         }
         ipc::wait(&listener, Duration::from_millis(100));

@@ -55,7 +55,8 @@ fn pendulum_through_the_processes() {
     );
     assert_eq!(u(&replay, "received"), u(&replay, "inserted"));
     assert_eq!(replay["per_actor"][0], actor["published"]);
-    assert!(u(&learner, "published") <= u(&actor, "published"));
+    assert!(u(&learner, "env_steps") <= u(&actor, "published"));
+    assert_eq!(u(&replay, "discarded"), 0);
     assert_eq!(
         u(&learner, "sampled"),
         u(&replay, "sampled"),

@@ -106,11 +106,17 @@ fn a_killed_actor_is_restarted_and_the_run_goes_on() {
         learner["env_steps"].as_u64().unwrap() >= 4000,
         "the run reached its end: {learner}"
     );
-    assert_eq!(replay["received"], replay["inserted"]);
-    // Episodes are published whole at their end: whatever replay holds is complete
-    // episodes, at least all those the learner accounted.
+    // The killed actor's unfinished episode never reached replay (episodes go out at
+    // their end; one cut between two slices would be counted as discarded): replay
+    // holds whole episodes, at least all those the learner accounted.
+    let n = |v: &serde_json::Value, k: &str| v[k].as_u64().unwrap();
+    assert_eq!(
+        n(&replay, "received"),
+        n(&replay, "inserted") + n(&replay, "discarded"),
+        "{replay}"
+    );
     assert!(
-        replay["received"].as_u64() >= learner["published"].as_u64(),
+        n(&replay, "inserted") >= n(&learner, "env_steps"),
         "{replay} {learner}"
     );
     let restarted = json(dir.join("counters/actor-0-g1.json"));

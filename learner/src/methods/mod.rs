@@ -95,6 +95,8 @@ pub fn agent_state(prefix: &str, a: &SacAgent, out: &mut Vec<(String, Tensor)>) 
         key(prefix, "counters"),
         scalars(&[a.policy_opt.t as f64, a.critic_opt.t as f64, log_w, m, v, t]),
     ));
+    let noise = a.noise.state().map(|w| w as i64);
+    out.push((key(prefix, "noise"), Tensor::from_slice(&noise)));
 }
 
 /// Copies a saved tensor into a live one, checking the shape.
@@ -139,6 +141,19 @@ pub fn load_agent(
     );
     a.policy_opt.t = c[0] as i64;
     a.critic_opt.t = c[1] as i64;
+    let name = key(prefix, "noise");
+    let noise = Vec::<i64>::try_from(
+        state
+            .get(&name)
+            .ok_or_else(|| anyhow::anyhow!("checkpoint has no tensor `{name}`"))?,
+    )?;
+    let words: [i64; 6] = noise.try_into().map_err(|v: Vec<i64>| {
+        anyhow::anyhow!(
+            "checkpoint tensor `{name}` has {} values, expected 6",
+            v.len()
+        )
+    })?;
+    a.noise = Rng::from_state(words.map(|w| w as u64));
     match &mut a.temperature {
         Temperature::Learned { log_w, adam, .. } => {
             anyhow::ensure!(
