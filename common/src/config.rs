@@ -357,7 +357,8 @@ pub struct TrainConfig {
     pub checkpoint_every: u32,
     pub keep_checkpoints: u32,
     /// A non-finite loss or weight: `stop` the learner naming the network, or `skip` the
-    /// update block (back to the state before it; stops after `max_skipped_blocks` in a row).
+    /// update block (back to the state before it; stops after more than
+    /// `max_skipped_blocks` in a row).
     pub on_non_finite: NonFinite,
     pub max_skipped_blocks: u32,
 }

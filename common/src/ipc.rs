@@ -68,7 +68,7 @@ pub struct EpisodeMsg {
 
 /// What comes with the weights: their version, the layout, and the learner's progress.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
 pub struct WeightsHeader {
     pub version: u64,
     pub learner_steps: u64,
@@ -83,22 +83,6 @@ pub struct WeightsHeader {
     /// The episodes the learner has accounted (sync-mode actors wait on it; a resumed
     /// actor goes on from it).
     pub accounted: Cut,
-}
-
-impl Default for WeightsHeader {
-    fn default() -> Self {
-        Self {
-            version: 0,
-            learner_steps: 0,
-            env_steps: 0,
-            episodes: 0,
-            layout_hashes: [0; 2],
-            lengths: [0; 2],
-            policies: 0,
-            _pad: 0,
-            accounted: Cut::default(),
-        }
-    }
 }
 
 /// A set of episodes closed under "earlier": per actor, a process generation and how many
@@ -680,4 +664,44 @@ pub fn publish_copy<T: Copy + std::fmt::Debug + ZeroCopySend>(
 /// how many dead nodes were cleaned.
 pub fn cleanup_stale(bus: &Bus) -> u64 {
     bus.node.try_cleanup_dead_nodes().cleanups
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn id(actor: u32, generation: u8, episode: u32) -> EpisodeId {
+        EpisodeId {
+            actor,
+            generation,
+            episode,
+        }
+    }
+
+    #[test]
+    fn a_cut_holds_each_actors_first_episodes_and_older_generations() {
+        let mut cut = Cut::default();
+        assert!(!cut.covers(id(0, 0, 0)));
+        assert!(!cut.add(id(0, 0, 0)));
+        assert!(!cut.add(id(0, 0, 1)));
+        assert!(cut.covers(id(0, 0, 1)) && !cut.covers(id(0, 0, 2)));
+        assert!(!cut.covers(id(1, 0, 0)), "other actors are apart");
+        // A restart: generation 1 counts from 0, everything of generation 0 is in.
+        assert!(cut.add(id(0, 1, 0)));
+        assert!(cut.covers(id(0, 0, 99)) && cut.covers(id(0, 1, 0)));
+        assert!(
+            !cut.add(id(0, 0, 7)),
+            "a late episode of the old generation"
+        );
+        assert_eq!((cut.generations[0], cut.episodes[0]), (1, 1));
+        // Containment is what replay waits for.
+        let mut replay = Cut::default();
+        assert!(replay.contains(&Cut::default()) && !replay.contains(&cut));
+        replay.add(id(0, 1, 3));
+        assert!(replay.contains(&cut) && !cut.contains(&replay));
+        // Where a (resumed) actor process goes on.
+        assert_eq!(cut.next_episode(0, 1), 1);
+        assert_eq!(cut.next_episode(0, 2), 0, "a restart starts at 0");
+        assert_eq!(cut.next_episode(5, 0), 0);
+    }
 }

@@ -555,8 +555,8 @@ impl Trainer {
                     self.skips_in_a_row += 1;
                     let max = cfg.train.max_skipped_blocks;
                     anyhow::ensure!(
-                        self.skips_in_a_row < max,
-                        "{fault}: {max} update blocks in a row skipped (train.max_skipped_blocks): stopping, nothing is broadcast"
+                        self.skips_in_a_row <= max,
+                        "{fault}: more than {max} update blocks in a row skipped (train.max_skipped_blocks): stopping, nothing is broadcast"
                     );
                     tracing::warn!(
                         "{fault}: update block skipped, the learner is back to its state before it ({} in a row)",

@@ -23,9 +23,17 @@ fn pid_of(id: &str, what: &str) -> Option<u32> {
 }
 
 fn launch(id: &str, sets: &[&str]) -> std::process::Child {
+    launcher(
+        &["1", "--config", "configs/pendulum/sac.toml", "--run-id", id],
+        sets,
+    )
+}
+
+/// `deploy/local.sh ARGS --set SETS...`, output captured.
+fn launcher(args: &[&str], sets: &[&str]) -> std::process::Child {
     let root = workspace_root();
     let mut c = Command::new(root.join("deploy/local.sh"));
-    c.args(["1", "--config", "configs/pendulum/sac.toml", "--run-id", id])
+    c.args(args)
         .args(sets.iter().flat_map(|s| ["--set", s]))
         .current_dir(&root)
         .stdin(Stdio::null())
@@ -157,4 +165,73 @@ fn a_dead_replay_stops_the_run_and_is_named() {
 #[test]
 fn a_dead_learner_stops_the_run_and_is_named() {
     dead_process_stops_the_run("fault-learner", "learner run", "learner");
+}
+
+#[test]
+fn a_run_stopped_with_ctrl_c_resumes_as_if_never_stopped() {
+    // Lockstep (one actor, backlog 0) makes a distributed run equal to train-local, so the
+    // stopped and resumed run can be checked against one that never stopped.
+    let id = unique("resume");
+    let config = "configs/pendulum/ebe_ac.toml";
+    let sets = [
+        "train.total_env_steps=12000",
+        "runtime.max_backlog=0",
+        "algo.gradient_steps=100",
+        "train.eval_episodes=2",
+        "train.eval_every=8",
+        "train.checkpoint_every=5",
+    ];
+    let root = workspace_root();
+    let dir = root.join("runs").join(&id);
+    let child = launcher(&["--config", config, "--run-id", &id], &sets);
+    // Ctrl-C once the first periodic checkpoint is there.
+    let start = Instant::now();
+    while !dir.join("checkpoints/latest").exists() {
+        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+    let (code, _, stderr) = finish(child, &id);
+    assert_eq!(code, Some(130), "{stderr}");
+    let stopped: serde_json::Value = json(dir.join("report.json"));
+    let at = stopped["episodes"].as_u64().unwrap();
+    assert!((5..60).contains(&at), "stopped mid-run: {stopped}");
+    assert_eq!(
+        std::fs::read_to_string(dir.join("checkpoints/latest")).unwrap(),
+        format!("{at:010}"),
+        "the stop saved the run as it stood"
+    );
+
+    let child = launcher(&["--resume", dir.to_str().unwrap()], &[]);
+    let (code, _, stderr) = finish(child, &id);
+    assert_eq!(code, Some(0), "{stderr}");
+    let learner = json(dir.join("counters/learner.json"));
+    assert_eq!(learner["resumed"], 1, "{learner}");
+    assert_eq!(learner["episodes"], 60, "{learner}");
+
+    let reference = format!("{id}-ref");
+    let mut local = tests::bin("learner");
+    local.args(["train-local", "--config", config, "--run-id", &reference]);
+    for s in sets {
+        local.args(["--set", s]);
+    }
+    let out = tests::run(local, WATCHDOG);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    let ref_dir = root.join("runs").join(&reference);
+    let read = |d: &std::path::Path, f: &str| std::fs::read(d.join(f)).unwrap();
+    for f in [
+        "episodes.csv",
+        "updates.csv",
+        "eval.csv",
+        "checkpoint.safetensors",
+    ] {
+        assert!(
+            read(&dir, f) == read(&ref_dir, f),
+            "{f}: the stopped and resumed run differs from one that never stopped"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::remove_dir_all(&ref_dir).ok();
 }

@@ -11,25 +11,27 @@ fn runs_dir(tag: &str) -> std::path::PathBuf {
 }
 
 fn train(runs: &std::path::Path, id: &str, extra: &[&str]) -> std::process::Output {
+    train_with(runs, id, "configs/pendulum/sac.toml", extra)
+}
+
+fn train_with(
+    runs: &std::path::Path,
+    id: &str,
+    config: &str,
+    extra: &[&str],
+) -> std::process::Output {
     let mut c = bin("learner");
-    c.args([
-        "train-local",
-        "--config",
-        "configs/pendulum/sac.toml",
-        "--json",
-        "--run-id",
-        id,
-    ])
-    .args([
-        "--set",
-        "train.total_env_steps=600",
-        "--set",
-        "algo.gradient_steps=20",
-    ])
-    .args(["--set", "train.eval_episodes=2"])
-    .arg("--set")
-    .arg(format!("train.runs_dir=\"{}\"", runs.display()))
-    .args(extra);
+    c.args(["train-local", "--config", config, "--json", "--run-id", id])
+        .args([
+            "--set",
+            "train.total_env_steps=600",
+            "--set",
+            "algo.gradient_steps=20",
+        ])
+        .args(["--set", "train.eval_episodes=2"])
+        .arg("--set")
+        .arg(format!("train.runs_dir=\"{}\"", runs.display()))
+        .args(extra);
     run(c, LIMIT)
 }
 
@@ -164,6 +166,164 @@ fn non_finite_training_stops_and_broadcasts_nothing() {
     assert!(
         !runs.join("nan/checkpoint.safetensors").exists(),
         "no checkpoint of broken weights"
+    );
+    std::fs::remove_dir_all(&runs).ok();
+}
+
+#[test]
+fn skipping_non_finite_blocks_never_broadcasts_them() {
+    // With `skip`, each blown-up update block is dropped and the learner goes back to its
+    // state before it; after max_skipped_blocks in a row it stops.
+    let runs = runs_dir("skip");
+    let skip = [
+        "--set",
+        "train.on_non_finite=\"skip\"",
+        "--set",
+        "algo.lr=1e30",
+        "--set",
+        "train.total_env_steps=1000",
+    ];
+    let mut strict = skip.to_vec();
+    strict.extend(["--set", "train.max_skipped_blocks=1"]);
+    let out = train(&runs, "skip", &strict);
+    let (_, stderr) = texts(&out);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("update block skipped") && stderr.contains("blocks in a row skipped"),
+        "{stderr}"
+    );
+    assert!(!runs.join("skip/checkpoint.safetensors").exists());
+    // Enough skips allowed: the run ends, every block skipped, the weights untouched.
+    let mut more = skip.to_vec();
+    more.extend(["--set", "train.max_skipped_blocks=100"]);
+    let out = train(&runs, "skip2", &more);
+    let (stdout, stderr) = texts(&out);
+    assert!(out.status.success(), "{stderr}");
+    let report: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(report["learner_steps"], 0, "{report}");
+    assert!(report["skipped_blocks"].as_u64().unwrap() >= 1, "{report}");
+    assert!(report["final_eval"]["mean_return"]
+        .as_f64()
+        .unwrap()
+        .is_finite());
+    std::fs::remove_dir_all(&runs).ok();
+}
+
+fn resume(run_dir: &std::path::Path, extra: &[&str]) -> std::process::Output {
+    let mut c = bin("learner");
+    c.args(["train-local", "--json", "--resume"])
+        .arg(run_dir)
+        .args(extra);
+    run(c, LIMIT)
+}
+
+#[test]
+fn a_resumed_run_goes_on_exactly_where_its_checkpoint_stopped() {
+    let runs = runs_dir("resume");
+    // EBE-AC: two agents, temperatures, the epsilon schedule; a checkpoint every 2 episodes,
+    // all kept.
+    let sets = [
+        "--set",
+        "train.checkpoint_every=2",
+        "--set",
+        "train.keep_checkpoints=100",
+        "--set",
+        "train.eval_every=3",
+    ];
+    let out = train_with(&runs, "full", "configs/pendulum/ebe_ac.toml", &sets);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    let full = runs.join("full");
+    let read = |d: &std::path::Path, f: &str| {
+        std::fs::read(d.join(f)).unwrap_or_else(|e| panic!("{}/{f}: {e}", d.display()))
+    };
+    let last = String::from_utf8(read(&full, "checkpoints/latest")).unwrap();
+    assert_eq!(
+        last, "0000000003",
+        "3 episodes of 200 steps: checkpoints at 2 and 3"
+    );
+    // The resumed learner's state equals the checkpoint: resuming the finished run saves
+    // the loaded learner again, byte for byte the same.
+    let before = read(&full, "checkpoint.safetensors");
+    assert_eq!(
+        before,
+        read(&full, "checkpoints/0000000003/learner.safetensors")
+    );
+    let out = resume(&full, &[]);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    assert_eq!(read(&full, "checkpoint.safetensors"), before);
+    // A copy stopped at the checkpoint after episode 2 goes on to the same end: the same
+    // episodes (reset and acting streams), updates (replay contents and stream, learner
+    // noise, Adam, temperatures), evaluations and final weights.
+    let part = runs.join("part");
+    std::fs::create_dir_all(part.join("checkpoints")).unwrap();
+    for f in ["config.toml", "episodes.csv", "updates.csv", "eval.csv"] {
+        std::fs::copy(full.join(f), part.join(f)).unwrap();
+    }
+    let from = full.join("checkpoints/0000000002");
+    let to = part.join("checkpoints/0000000002");
+    std::fs::create_dir_all(&to).unwrap();
+    for f in ["learner.safetensors", "replay.bin", "resume.json"] {
+        std::fs::copy(from.join(f), to.join(f)).unwrap();
+    }
+    std::fs::write(part.join("checkpoints/latest"), "0000000002").unwrap();
+    let out = resume(&part, &[]);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    for f in [
+        "episodes.csv",
+        "updates.csv",
+        "eval.csv",
+        "checkpoint.safetensors",
+    ] {
+        assert!(
+            read(&part, f) == read(&full, f),
+            "{f} differs after resuming"
+        );
+    }
+    // Extending a finished run: a larger total goes on from its last checkpoint, and the
+    // config it went on with is recorded (the earlier one kept).
+    let out = resume(&part, &["--set", "train.total_env_steps=800"]);
+    let (stdout, stderr) = texts(&out);
+    assert!(out.status.success(), "{stderr}");
+    let report: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(report["episodes"], 4, "{report}");
+    assert!(String::from_utf8(read(&part, "config.toml"))
+        .unwrap()
+        .contains("800"));
+    assert!(part.join("config.1.toml").exists());
+
+    // Bad input: exit 2 naming what is wrong, nothing changed.
+    let episodes = read(&part, "episodes.csv");
+    for (args, needle) in [
+        (
+            vec!["--set", "network.actor_hidden=[32]"],
+            "another method or network layout",
+        ),
+        (vec!["--set", "train.threads=0"], "train.threads"),
+    ] {
+        let out = resume(&part, &args);
+        let (_, stderr) = texts(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+        assert_eq!(
+            read(&part, "episodes.csv"),
+            episodes,
+            "{args:?}: nothing changed"
+        );
+    }
+    let out = resume(&runs.join("none"), &[]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        texts(&out).1.contains("none/config.toml"),
+        "{}",
+        texts(&out).1
+    );
+    std::fs::remove_dir_all(part.join("checkpoints")).unwrap();
+    let out = resume(&part, &[]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        texts(&out).1.contains("checkpoints/latest"),
+        "{}",
+        texts(&out).1
     );
     std::fs::remove_dir_all(&runs).ok();
 }
