@@ -1,5 +1,5 @@
 //! `actor run`: one actor process (a restarted one has a new `generation` and fresh seed
-//! streams). Steps its env with the pure-Rust policy on the newest
+//! streams; a resumed one goes on after the episodes in the learner's checkpoint). Steps its env with the pure-Rust policy on the newest
 //! weights (picked up at episode start, or at every step with
 //! `runtime.mid_episode_weights`), publishes every transition to replay in slices
 //! and an episode summary to the learner, and in sync mode waits while its backlog of
@@ -154,8 +154,10 @@ pub fn run(cfg: &Config, actor: u32, generation: u8) -> anyhow::Result<ActorCoun
         shut.get() || bus.terminated()
     };
 
-    let mut first_episode: Option<u64> = None;
-    for episode_index in 0u64.. {
+    // The next episode: known with the first weights, whose header says where a resumed
+    // run goes on (after the episodes its checkpoint holds), else 0.
+    let mut next: Option<u64> = None;
+    loop {
         // The newest weights; in sync mode, wait until the learner has caught up.
         let since = Instant::now();
         loop {
@@ -172,12 +174,10 @@ pub fn run(cfg: &Config, actor: u32, generation: u8) -> anyhow::Result<ActorCoun
                 return Ok(c);
             }
             if let Some(h) = header {
-                // A resumed run goes on after the episodes the learner's checkpoint holds.
-                let first = *first_episode
-                    .get_or_insert(h.accounted.next_episode(actor, generation) as u64);
                 let trained = h.accounted.next_episode(actor, generation) as u64;
+                let episode = *next.get_or_insert(trained);
                 if cfg.runtime.mode == Mode::Async
-                    || first + episode_index <= trained + cfg.runtime.max_backlog as u64
+                    || episode <= trained + cfg.runtime.max_backlog as u64
                 {
                     break;
                 }
@@ -190,7 +190,8 @@ pub fn run(cfg: &Config, actor: u32, generation: u8) -> anyhow::Result<ActorCoun
         }
         c.waited_s += since.elapsed().as_secs_f64();
         let h = header.expect("weights received");
-        let episode = first_episode.expect("set with the weights") + episode_index;
+        let episode = next.expect("set with the weights");
+        next = Some(episode + 1);
         let fraction = h.env_steps as f64 / cfg.train.total_env_steps as f64;
 
         let seed = seeds::episode_seed(master, identity, episode);
@@ -252,7 +253,6 @@ pub fn run(cfg: &Config, actor: u32, generation: u8) -> anyhow::Result<ActorCoun
         }
         let _ = wake_learner.notify();
     }
-    Ok(c)
 }
 
 #[cfg(test)]

@@ -157,19 +157,41 @@ fn learner_runs_on_the_bootstrapped_libtorch() {
 #[test]
 fn the_launcher_refuses_bad_input_before_starting_anything() {
     let root = tests::workspace_root();
-    for args in [
-        vec!["0"],
-        vec!["1", "--set", "ebe.epsilon=2"],
-        vec!["1", "--bogus"],
+    // A run directory with a config but no checkpoint yet.
+    let unfinished = std::env::temp_dir().join(format!("unfinished-{}", std::process::id()));
+    std::fs::create_dir_all(&unfinished).unwrap();
+    std::fs::copy(
+        root.join("configs/pendulum/sac.toml"),
+        unfinished.join("config.toml"),
+    )
+    .unwrap();
+    let unfinished = unfinished.to_str().unwrap();
+    for (args, needle) in [
+        (vec!["0"], "runtime.actors"),
+        (vec!["1", "--set", "ebe.epsilon=2"], "ebe.epsilon"),
+        (vec!["1", "--bogus"], "--bogus"),
+        (vec!["--resume", "/no/such/run"], "config.toml"),
+        (
+            vec!["--resume", unfinished, "--config", "x.toml"],
+            "--resume",
+        ),
+        (vec!["--resume", unfinished], "checkpoints/latest"),
+        (vec!["0", "--resume", unfinished], "runtime.actors"),
     ] {
         let mut c = std::process::Command::new(root.join("deploy/local.sh"));
         c.args(&args).current_dir(&root);
         let out = run(c, LIMIT);
         let (_, stderr) = texts(&out);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
         assert!(
-            !stderr.contains("started"),
+            !stderr.contains("started") && !stderr.contains("resumed"),
             "{args:?}: nothing started: {stderr}"
         );
     }
+    assert!(
+        !std::path::Path::new(unfinished).join("logs").exists(),
+        "nothing written"
+    );
+    std::fs::remove_dir_all(unfinished).ok();
 }
