@@ -201,13 +201,21 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
                     a < cfg.runtime.actors as usize,
                     "episode from unknown actor {a}"
                 );
-                // A restarted actor (new generation) counts its episodes from zero.
+                // A restarted actor (new generation) counts its episodes from zero; the
+                // episode its dead process had not finished was lost with it.
+                let before = accounted;
                 if accounted.add(EpisodeId {
                     actor: msg.actor,
                     generation: msg.generation as u8,
                     episode: msg.episode,
                 }) {
                     c.restarts += 1;
+                    tracing::warn!(
+                        "actor {a} restarted (generation {}): {} episodes of generation {} are accounted, any unfinished one was dropped with its process",
+                        msg.generation,
+                        before.episodes[a],
+                        before.generations[a]
+                    );
                 }
                 c.per_actor_episodes[a] += 1;
                 let lag = trainer.counters().weight_version - msg.weight_version;

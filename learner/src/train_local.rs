@@ -12,7 +12,7 @@ use actor::acting::{run_episode, Agent, EpisodeSummary, PolicyWeights};
 use actor::env;
 use anyhow::Context;
 use common::cli::BadInput;
-use common::config::NonFinite;
+use common::config::{Method, NonFinite};
 use common::ipc::Cut;
 use common::transition::EpisodeId;
 use common::{checkpoints, seeds, Config, Transition};
@@ -182,33 +182,22 @@ fn fmt(x: f64) -> String {
     format!("{x:.6}")
 }
 
-/// The network a learner statistic belongs to (for error messages).
-fn network_of(stat: &str) -> &'static str {
-    let z = stat.ends_with("_z");
+/// The network a learner statistic of `method` belongs to (for error messages): EBE-AC
+/// names its two agents (`_s`, `_z`), the other methods have one.
+fn network_of(stat: &str, method: Method) -> String {
+    let (q, pi, w) = if !method.is_ebe() {
+        ("", "", "")
+    } else if stat.ends_with("_z") {
+        (" Q_z", " pi_z", " w_z")
+    } else {
+        (" Q_s", " pi_s", " w_s")
+    };
     match stat.trim_end_matches("_z") {
-        "critic_loss" | "mean_q" => {
-            if z {
-                "the critic Q_z"
-            } else {
-                "the critic Q_s"
-            }
-        }
-        "actor_loss" | "log_prob" | "mi" => {
-            if z {
-                "the policy pi_z"
-            } else {
-                "the policy pi_s"
-            }
-        }
-        "temperature" => {
-            if z {
-                "the temperature w_z"
-            } else {
-                "the temperature w_s"
-            }
-        }
-        "disc_loss" | "diayn_reward" => "the DIAYN discriminator",
-        _ => "the learner",
+        "critic_loss" | "mean_q" => format!("the critic{q}"),
+        "actor_loss" | "log_prob" | "mi" => format!("the policy{pi}"),
+        "temperature" => format!("the temperature{w}"),
+        "disc_loss" | "diayn_reward" => "the DIAYN discriminator".into(),
+        _ => "the learner".into(),
     }
 }
 
@@ -511,7 +500,7 @@ impl Trainer {
                 if let Some((name, v)) = stats.iter().find(|(_, v)| !v.is_finite()) {
                     fault = Some(format!(
                         "non-finite {name} = {v} ({}) at learner step {}",
-                        network_of(name),
+                        network_of(name, cfg.algo.method),
                         c.learner_steps
                     ));
                     continue;

@@ -127,6 +127,11 @@ fn a_killed_actor_is_restarted_and_the_run_goes_on() {
         n(&replay, "inserted") >= n(&learner, "env_steps"),
         "{replay} {learner}"
     );
+    let log = std::fs::read_to_string(dir.join("logs/learner.log")).unwrap();
+    assert!(
+        log.contains("actor 0 restarted (generation 1)"),
+        "the learner accounts the restart: {log}"
+    );
     let restarted = json(dir.join("counters/actor-0-g1.json"));
     assert_eq!(restarted["generation"], 1);
     assert!(
@@ -175,6 +180,7 @@ fn a_run_stopped_with_ctrl_c_resumes_as_if_never_stopped() {
     let config = "configs/pendulum/ebe_ac.toml";
     let sets = [
         "train.total_env_steps=12000",
+        "ebe.epsilon=[0.4, 0.3, 0.2, 0.1]",
         "runtime.max_backlog=0",
         "algo.gradient_steps=100",
         "train.eval_episodes=2",

@@ -224,6 +224,8 @@ fn a_resumed_run_goes_on_exactly_where_its_checkpoint_stopped() {
     // all kept.
     let sets = [
         "--set",
+        "ebe.epsilon=[0.4, 0.3, 0.2, 0.1]",
+        "--set",
         "train.checkpoint_every=2",
         "--set",
         "train.keep_checkpoints=100",
@@ -279,6 +281,21 @@ fn a_resumed_run_goes_on_exactly_where_its_checkpoint_stopped() {
             "{f} differs after resuming"
         );
     }
+    // The epsilon schedule went on across the stop (0.4, 0.3, then 0.2 after it).
+    let episodes = String::from_utf8(read(&part, "episodes.csv")).unwrap();
+    let column = episodes
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|c| c == "epsilon")
+        .unwrap();
+    let eps: Vec<&str> = episodes
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(column).unwrap())
+        .collect();
+    assert_eq!(eps, ["0.400000", "0.300000", "0.200000"], "{episodes}");
     // Extending a finished run: a larger total goes on from its last checkpoint, and the
     // config it went on with is recorded (the earlier one kept).
     let out = resume(&part, &["--set", "train.total_env_steps=800"]);
