@@ -133,11 +133,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             let resuming = resume.is_some();
             let (cfg, dir) = match resume {
-                Some(dir) => {
-                    let cfg = train_local::resume_config(&dir, &config.set)?;
-                    train_local::record_config(&cfg, &dir)?;
-                    (cfg, dir)
-                }
+                Some(dir) => (train_local::resume_config(&dir, &config.set)?, dir),
                 None => {
                     let cfg = config.load()?;
                     let dir = train_local::create_run_dir(&cfg, run_id.as_deref())?;
@@ -150,9 +146,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::ResumeCheck { run_dir, set } => {
             let cfg = train_local::resume_config(&run_dir, &set)?;
-            let (_, state, _) = train_local::Trainer::resume(&cfg, &run_dir)?;
+            let checkpoint = train_local::Trainer::read_checkpoint(&cfg, &run_dir)?;
             for a in 0..cfg.runtime.actors as usize {
-                println!("{}", state.cut.generations[a]);
+                println!("{}", checkpoint.state.cut.generations[a]);
             }
         }
         Command::Run {

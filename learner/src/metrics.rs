@@ -25,10 +25,14 @@ impl Csv {
         })
     }
 
-    /// Reopens a CSV of a resumed run for appending, keeping its header and first `rows`
-    /// rows (later rows were written after the checkpoint and are dropped). With `header`,
-    /// the file's header must be that one.
-    pub fn reopen(path: &Path, header: Option<&[&str]>, rows: u64) -> anyhow::Result<Self> {
+    /// Reads a CSV of a resumed run up to its first `rows` rows (later rows were written
+    /// after the checkpoint), checking it has them and, with `header`, that header. Nothing
+    /// is written until [`CsvPrefix::reopen`].
+    pub fn read_prefix(
+        path: &Path,
+        header: Option<&[&str]>,
+        rows: u64,
+    ) -> anyhow::Result<CsvPrefix> {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let mut lines = text.lines();
@@ -48,19 +52,17 @@ impl Csv {
             path.display(),
             kept.len()
         );
-        let tmp = path.with_extension("csv.tmp");
-        let mut body = head.clone();
+        let columns = head.split(',').count();
+        let mut body = head;
         for line in &kept {
             body.push('\n');
             body.push_str(line);
         }
         body.push('\n');
-        std::fs::write(&tmp, body)?;
-        std::fs::rename(&tmp, path).with_context(|| format!("rewriting {}", path.display()))?;
-        let f = std::fs::OpenOptions::new().append(true).open(path)?;
-        Ok(Self {
-            out: BufWriter::new(f),
-            columns: head.split(',').count(),
+        Ok(CsvPrefix {
+            path: path.to_path_buf(),
+            body,
+            columns,
             rows,
         })
     }
@@ -85,6 +87,30 @@ impl Csv {
 
     pub fn flush(&mut self) -> anyhow::Result<()> {
         Ok(self.out.flush()?)
+    }
+}
+
+/// The part of a CSV a checkpoint covers, read and checked.
+pub struct CsvPrefix {
+    path: std::path::PathBuf,
+    body: String,
+    columns: usize,
+    rows: u64,
+}
+
+impl CsvPrefix {
+    /// Cuts the file back to this prefix and opens it for appending.
+    pub fn reopen(self) -> anyhow::Result<Csv> {
+        let tmp = self.path.with_extension("csv.tmp");
+        std::fs::write(&tmp, &self.body)?;
+        std::fs::rename(&tmp, &self.path)
+            .with_context(|| format!("rewriting {}", self.path.display()))?;
+        let f = std::fs::OpenOptions::new().append(true).open(&self.path)?;
+        Ok(Csv {
+            out: BufWriter::new(f),
+            columns: self.columns,
+            rows: self.rows,
+        })
     }
 }
 

@@ -8,7 +8,7 @@
 //! `async` accounts every pending episode end but trains once per drain, so the ratio
 //! drops when the learner falls behind. Both measure the achieved ratio and policy lag.
 
-use crate::train_local::{create_run_dir, record_config, TrainReport, Trainer};
+use crate::train_local::{create_run_dir, TrainReport, Trainer};
 use actor::acting::{EpisodeSummary, PolicyWeights};
 use common::config::Mode;
 use common::ipc::UpdateConnections;
@@ -63,13 +63,14 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
     let mut c = LearnerCounters::default();
     let (mut trainer, mut accounted) = if resume {
         let run_dir = cfg.run_dir();
-        record_config(cfg, &run_dir)?;
-        let (trainer, state, dir) = Trainer::resume(cfg, &run_dir)?;
+        let checkpoint = Trainer::read_checkpoint(cfg, &run_dir)?;
+        let (dir, state) = (checkpoint.dir.clone(), checkpoint.state.clone());
         if !state.runtime.is_null() {
             c = serde_json::from_value(state.runtime)?;
         }
         c.resumed += 1;
         c.checkpoints = 0;
+        let trainer = Trainer::resume(cfg, &run_dir, checkpoint)?;
         tracing::info!(episodes = trainer.counters().episodes, from = %dir.display(), "learner: resumed");
         (trainer, state.cut)
     } else {

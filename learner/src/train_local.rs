@@ -7,7 +7,7 @@
 use crate::batch::{Batch, Dims};
 use crate::checkpoint::{self, Counters};
 use crate::methods::{self, ExportedPolicy, Learner};
-use crate::metrics::{Csv, Means};
+use crate::metrics::{Csv, CsvPrefix, Means};
 use actor::acting::{run_episode, Agent, EpisodeSummary, PolicyWeights};
 use actor::env;
 use anyhow::Context;
@@ -147,22 +147,14 @@ pub fn create_run_dir(cfg: &Config, run_id: Option<&str>) -> anyhow::Result<Path
 }
 
 /// The config of the run in `run_dir` (its `config.toml`) with the `--set` overrides of a
-/// resumption; the run directory stays `run_dir`.
+/// resumption.
 pub fn resume_config(run_dir: &Path, set: &[String]) -> anyhow::Result<Config> {
-    let mut cfg = Config::load(Some(&run_dir.join("config.toml")), set)?;
-    let name = |p: Option<&std::ffi::OsStr>| p.and_then(|n| n.to_str()).map(str::to_string);
-    cfg.runtime.run_id = name(run_dir.file_name())
-        .ok_or_else(|| BadInput(format!("{}: not a run directory", run_dir.display())))?;
-    cfg.train.runs_dir = run_dir
-        .parent()
-        .map(|p| p.display().to_string())
-        .unwrap_or_default();
-    Ok(cfg)
+    Ok(Config::load(Some(&run_dir.join("config.toml")), set)?)
 }
 
 /// On resuming the run in `run_dir`: `config.toml` becomes the config resumed with (when
 /// `--set` changed it, the earlier one is kept as `config.<n>.toml`).
-pub fn record_config(cfg: &Config, run_dir: &Path) -> anyhow::Result<()> {
+fn record_config(cfg: &Config, run_dir: &Path) -> anyhow::Result<()> {
     let path = run_dir.join("config.toml");
     let text = cfg.to_toml();
     if std::fs::read_to_string(&path).ok().as_deref() != Some(text.as_str()) {
@@ -243,6 +235,15 @@ pub struct Trainer {
     skips_in_a_row: u32,
 }
 
+/// A run's latest full checkpoint, read and checked ([`Trainer::read_checkpoint`]).
+pub struct Checkpoint {
+    pub dir: PathBuf,
+    pub state: ResumeState,
+    learner: Box<dyn Learner>,
+    counters: Counters,
+    csvs: (CsvPrefix, Option<CsvPrefix>, CsvPrefix),
+}
+
 /// What a full checkpoint holds beyond the learner's tensors (`resume.json`).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct ResumeState {
@@ -303,68 +304,93 @@ const EVAL_COLUMNS: [&str; 6] = [
 impl Trainer {
     /// A trainer for a new run in `run_dir`.
     pub fn new(cfg: &Config, run_dir: &Path) -> anyhow::Result<Self> {
+        tch::set_num_threads(cfg.train.threads as i32);
         let spec = env::make(cfg.run.task, &cfg.env).spec().clone();
         let episodes_csv = Csv::create(&run_dir.join("episodes.csv"), &episode_columns(&spec))?;
         let eval_csv = Csv::create(&run_dir.join("eval.csv"), &EVAL_COLUMNS)?;
+        let learner = methods::build(cfg, dims(cfg, &spec), seeds::learner_seed(cfg.run.seed));
         Ok(Self::with_files(
             cfg,
             run_dir,
             &spec,
-            episodes_csv,
-            None,
-            eval_csv,
+            learner,
+            (episodes_csv, None, eval_csv),
         ))
     }
 
-    /// The trainer of the run in `run_dir` as its latest full checkpoint left it: the
-    /// learner's state, the counters, and the CSVs cut back to the checkpoint's rows.
-    /// Returns what else the checkpoint holds. A missing checkpoint or one of another
-    /// method or layout is bad input.
-    pub fn resume(cfg: &Config, run_dir: &Path) -> anyhow::Result<(Self, ResumeState, PathBuf)> {
+    /// Reads and checks the latest full checkpoint of the run in `run_dir` (nothing is
+    /// written): a missing checkpoint, one of another method or layout, or CSVs shorter
+    /// than it are bad input.
+    pub fn read_checkpoint(cfg: &Config, run_dir: &Path) -> anyhow::Result<Checkpoint> {
+        let bad = |e: anyhow::Error| BadInput(format!("{e:#}"));
         let dir = checkpoints::latest(run_dir)?;
         let state_path = dir.join("resume.json");
         let text = std::fs::read_to_string(&state_path)
             .map_err(|e| BadInput(format!("{}: {e}", state_path.display())))?;
         let state: ResumeState = serde_json::from_str(&text)
             .map_err(|e| BadInput(format!("{}: {e}", state_path.display())))?;
+        let (learner, counters) =
+            load_learner(cfg, &dir.join("learner.safetensors")).map_err(bad)?;
+        replay::snapshot::check(&dir.join("replay.bin")).map_err(bad)?;
         let spec = env::make(cfg.run.task, &cfg.env).spec().clone();
-        let reopen = |name: &str, header: Option<&[&str]>, rows: u64| {
-            Csv::reopen(&run_dir.join(name), header, rows).map_err(|e| BadInput(format!("{e:#}")))
+        let prefix = |name: &str, header: Option<&[&str]>, rows: u64| {
+            Csv::read_prefix(&run_dir.join(name), header, rows).map_err(bad)
         };
         let [episode_rows, update_rows, eval_rows] = state.rows;
-        let episodes_csv = reopen("episodes.csv", Some(&episode_columns(&spec)), episode_rows)?;
-        let updates_csv = match update_rows {
-            0 => None,
-            n => Some(reopen("updates.csv", None, n)?),
-        };
-        let eval_csv = reopen("eval.csv", Some(&EVAL_COLUMNS), eval_rows)?;
-        let mut t = Self::with_files(cfg, run_dir, &spec, episodes_csv, updates_csv, eval_csv);
-        t.counters = checkpoint::load(&dir.join("learner.safetensors"), t.learner.as_mut())
-            .map_err(|e| BadInput(format!("{e:#}")))?;
-        t.recent = state.recent.iter().copied().collect();
-        t.skipped_blocks = state.skipped_blocks;
-        t.last_checkpoint = t.counters.episodes;
-        Ok((t, state, dir))
+        let csvs = (
+            prefix("episodes.csv", Some(&episode_columns(&spec)), episode_rows)?,
+            match update_rows {
+                0 => None,
+                n => Some(prefix("updates.csv", None, n)?),
+            },
+            prefix("eval.csv", Some(&EVAL_COLUMNS), eval_rows)?,
+        );
+        Ok(Checkpoint {
+            dir,
+            state,
+            learner,
+            counters,
+            csvs,
+        })
     }
 
+    /// The trainer of the run in `run_dir` as `checkpoint` left it: its learner and
+    /// counters, the CSVs cut back to its rows, and `config.toml` the config resumed with
+    /// (the earlier one kept as `config.<n>.toml` when `--set` changed it).
+    pub fn resume(cfg: &Config, run_dir: &Path, checkpoint: Checkpoint) -> anyhow::Result<Self> {
+        tch::set_num_threads(cfg.train.threads as i32);
+        let spec = env::make(cfg.run.task, &cfg.env).spec().clone();
+        let (episodes, updates, eval) = checkpoint.csvs;
+        let csvs = (
+            episodes.reopen()?,
+            updates.map(CsvPrefix::reopen).transpose()?,
+            eval.reopen()?,
+        );
+        let mut t = Self::with_files(cfg, run_dir, &spec, checkpoint.learner, csvs);
+        t.counters = checkpoint.counters;
+        t.recent = checkpoint.state.recent.iter().copied().collect();
+        t.skipped_blocks = checkpoint.state.skipped_blocks;
+        t.last_checkpoint = t.counters.episodes;
+        record_config(cfg, run_dir)?;
+        Ok(t)
+    }
+
+    /// The trainer with `learner` and the CSVs (episodes, updates once known, eval).
     fn with_files(
         cfg: &Config,
         run_dir: &Path,
         spec: &env::EnvSpec,
-        episodes_csv: Csv,
-        updates_csv: Option<Csv>,
-        eval_csv: Csv,
+        learner: Box<dyn Learner>,
+        (episodes_csv, updates_csv, eval_csv): (Csv, Option<Csv>, Csv),
     ) -> Self {
-        tch::set_num_threads(cfg.train.threads as i32);
-        let dims = dims(cfg, spec);
         Self {
             episodes_csv,
             eval_csv,
             updates_csv,
             cfg: cfg.clone(),
             run_dir: run_dir.to_path_buf(),
-            learner: methods::build(cfg, dims, seeds::learner_seed(cfg.run.seed)),
-            dims,
+            learner,
+            dims: dims(cfg, spec),
             term_count: spec.term_names.len(),
             counters: Counters::default(),
             means: Means::default(),
@@ -700,11 +726,11 @@ impl Trainer {
 pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result<TrainReport> {
     let master = cfg.run.seed;
     let (mut trainer, mut replay, mut replay_rng) = if resume {
-        let (trainer, _, dir) = Trainer::resume(cfg, run_dir)?;
-        let snapshot = replay::snapshot::read(&dir.join("replay.bin"))
+        let checkpoint = Trainer::read_checkpoint(cfg, run_dir)?;
+        let snapshot = replay::snapshot::read(&checkpoint.dir.join("replay.bin"))
             .map_err(|e| BadInput(format!("{e:#}")))?;
         let (buffer, rng, _) = snapshot.into_buffer(cfg.replay.capacity);
-        (trainer, buffer, rng)
+        (Trainer::resume(cfg, run_dir, checkpoint)?, buffer, rng)
     } else {
         (
             Trainer::new(cfg, run_dir)?,

@@ -16,6 +16,9 @@ const MAGIC: &[u8; 8] = b"EBEREPL1";
 const RECORD: usize =
     4 * (2 * MAX_STATE + MAX_ACTION + 2 * MAX_Z + SKILL_DIM + MAX_TERMS + 1) + 4 + 3 * 4;
 
+/// Bytes before the first transition: magic, count, the stream's state, the cut.
+const HEADER: usize = 8 + 8 + 6 * 8 + 2 * MAX_ACTORS * 4;
+
 /// A replay buffer as a checkpoint holds it.
 #[derive(Debug)]
 pub struct Snapshot {
@@ -127,7 +130,7 @@ pub fn write(
         .iter()
         .filter(|t| cut.covers(t.episode_id()))
         .collect();
-    let mut head = Vec::with_capacity(8 + 8 + 6 * 8 + 2 * MAX_ACTORS * 4);
+    let mut head = Vec::with_capacity(HEADER);
     head.extend_from_slice(MAGIC);
     head.extend_from_slice(&(kept.len() as u64).to_le_bytes());
     for word in rng.state() {
@@ -148,6 +151,28 @@ pub fn write(
     file.sync_all()?;
     std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;
     Ok(kept.len() as u64)
+}
+
+/// Checks that `path` is a whole snapshot (its header, and a length that fits the
+/// transitions it announces) without reading them; returns their number.
+pub fn check(path: &Path) -> anyhow::Result<u64> {
+    let mut file =
+        std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut head = [0u8; 16];
+    let bad = |what: &str| anyhow::anyhow!("{}: not a replay snapshot ({what})", path.display());
+    file.read_exact(&mut head).map_err(|_| bad("too short"))?;
+    if &head[..8] != MAGIC {
+        return Err(bad("wrong magic"));
+    }
+    let count = u64::from_le_bytes(head[8..].try_into().expect("8 bytes"));
+    let want = (HEADER + count as usize * RECORD) as u64;
+    let len = file.metadata()?.len();
+    if len != want {
+        return Err(bad(&format!(
+            "{count} transitions announced in {want} bytes, file has {len}"
+        )));
+    }
+    Ok(count)
 }
 
 /// Reads a snapshot [`write`] wrote; fails naming the file if it is not one or is cut short.
@@ -239,6 +264,7 @@ mod tests {
             .collect();
         assert_eq!(s.transitions, want);
         assert_eq!((s.rng, s.cut), (rng, cut));
+        assert_eq!(check(&path).unwrap(), 7);
         // A truncated file is refused, naming it.
         let bytes = std::fs::read(&path).unwrap();
         std::fs::write(&path, &bytes[..bytes.len() - 10]).unwrap();
@@ -247,6 +273,7 @@ mod tests {
             err.contains("replay.bin") && err.contains("file ends at 6"),
             "{err}"
         );
+        assert!(check(&path).unwrap_err().to_string().contains("replay.bin"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

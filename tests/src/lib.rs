@@ -36,6 +36,16 @@ pub fn workspace_root() -> PathBuf {
         .to_path_buf()
 }
 
+/// Asserts that each of `files` is byte for byte the same in directories `a` and `b`.
+pub fn assert_same_files(a: &std::path::Path, b: &std::path::Path, files: &[&str], why: &str) {
+    for f in files {
+        let read = |d: &std::path::Path| {
+            std::fs::read(d.join(f)).unwrap_or_else(|e| panic!("{}/{f}: {e}", d.display()))
+        };
+        assert!(read(a) == read(b), "{f} differs: {why}");
+    }
+}
+
 /// Runs `cmd` to completion, killing it after `timeout`; panics on a time-out.
 pub fn run(mut cmd: Command, timeout: Duration) -> Output {
     cmd.stdin(Stdio::null())

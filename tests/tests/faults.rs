@@ -226,18 +226,17 @@ fn a_run_stopped_with_ctrl_c_resumes_as_if_never_stopped() {
     let out = tests::run(local, WATCHDOG);
     assert!(out.status.success(), "{}", texts(&out).1);
     let ref_dir = root.join("runs").join(&reference);
-    let read = |d: &std::path::Path, f: &str| std::fs::read(d.join(f)).unwrap();
-    for f in [
-        "episodes.csv",
-        "updates.csv",
-        "eval.csv",
-        "checkpoint.safetensors",
-    ] {
-        assert!(
-            read(&dir, f) == read(&ref_dir, f),
-            "{f}: the stopped and resumed run differs from one that never stopped"
-        );
-    }
+    tests::assert_same_files(
+        &dir,
+        &ref_dir,
+        &[
+            "episodes.csv",
+            "updates.csv",
+            "eval.csv",
+            "checkpoint.safetensors",
+        ],
+        "the stopped and resumed run against one that never stopped",
+    );
     std::fs::remove_dir_all(&dir).ok();
     std::fs::remove_dir_all(&ref_dir).ok();
 }

@@ -270,17 +270,17 @@ fn a_resumed_run_goes_on_exactly_where_its_checkpoint_stopped() {
     std::fs::write(part.join("checkpoints/latest"), "0000000002").unwrap();
     let out = resume(&part, &[]);
     assert!(out.status.success(), "{}", texts(&out).1);
-    for f in [
-        "episodes.csv",
-        "updates.csv",
-        "eval.csv",
-        "checkpoint.safetensors",
-    ] {
-        assert!(
-            read(&part, f) == read(&full, f),
-            "{f} differs after resuming"
-        );
-    }
+    tests::assert_same_files(
+        &part,
+        &full,
+        &[
+            "episodes.csv",
+            "updates.csv",
+            "eval.csv",
+            "checkpoint.safetensors",
+        ],
+        "resumed from episode 2 against the run that never stopped",
+    );
     // The epsilon schedule went on across the stop (0.4, 0.3, then 0.2 after it).
     let episodes = String::from_utf8(read(&part, "episodes.csv")).unwrap();
     let column = episodes
@@ -309,7 +309,7 @@ fn a_resumed_run_goes_on_exactly_where_its_checkpoint_stopped() {
     assert!(part.join("config.1.toml").exists());
 
     // Bad input: exit 2 naming what is wrong, nothing changed.
-    let episodes = read(&part, "episodes.csv");
+    let (episodes, config) = (read(&part, "episodes.csv"), read(&part, "config.toml"));
     for (args, needle) in [
         (
             vec!["--set", "network.actor_hidden=[32]"],
@@ -326,6 +326,12 @@ fn a_resumed_run_goes_on_exactly_where_its_checkpoint_stopped() {
             episodes,
             "{args:?}: nothing changed"
         );
+        assert_eq!(
+            read(&part, "config.toml"),
+            config,
+            "{args:?}: nothing changed"
+        );
+        assert!(!part.join("config.2.toml").exists(), "{args:?}");
     }
     let out = resume(&runs.join("none"), &[]);
     assert_eq!(out.status.code(), Some(2));
