@@ -3,6 +3,8 @@
 use crate::config::{Config, ConfigError};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 /// `--config FILE` and repeated `--set section.key=value`, flattened into each subcommand.
 #[derive(Clone, Debug, Default, clap::Args)]
@@ -27,11 +29,30 @@ impl ConfigArgs {
 #[error("{0}")]
 pub struct BadInput(pub String);
 
+/// The command was stopped by SIGINT / SIGTERM after saving what it had (exit code 130,
+/// as a shell reports Ctrl-C).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct Interrupted(pub String);
+
+/// A flag that SIGINT and SIGTERM set, for a process that stops cleanly on them.
+pub fn termination_flag() -> std::io::Result<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, flag.clone())?;
+    }
+    Ok(flag)
+}
+
 /// Prints `result`'s error and maps it to the exit code: 2 for bad input (config or
-/// arguments), 1 for anything else.
+/// arguments), 130 for an interruption, 1 for anything else.
 pub fn exit_code(result: anyhow::Result<()>) -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.is::<Interrupted>() => {
+            eprintln!("{e:#}");
+            ExitCode::from(130)
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             let bad_input = e

@@ -273,13 +273,7 @@ impl Bus {
                 .create::<Service>(),
             "node"
         )?;
-        let terminate = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-        for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-            ipc!(
-                signal_hook::flag::register(signal, terminate.clone()),
-                "signal handler"
-            )?;
-        }
+        let terminate = ipc!(crate::cli::termination_flag(), "signal handler")?;
         Ok(Self {
             node,
             run_id: run_id.to_string(),

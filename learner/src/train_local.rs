@@ -11,7 +11,7 @@ use crate::metrics::{Csv, CsvPrefix, Means};
 use actor::acting::{run_episode, Agent, EpisodeSummary, PolicyWeights};
 use actor::env;
 use anyhow::Context;
-use common::cli::BadInput;
+use common::cli::{BadInput, Interrupted};
 use common::config::{Method, NonFinite};
 use common::ipc::Cut;
 use common::transition::EpisodeId;
@@ -755,7 +755,9 @@ pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result
         trainer.save_checkpoint(&cut, serde_json::Value::Null)?;
         Ok(())
     };
-    while !trainer.done() {
+    let interrupt = common::cli::termination_flag()?;
+    let interrupted = || interrupt.load(std::sync::atomic::Ordering::Relaxed);
+    while !trainer.done() && !interrupted() {
         let episode = trainer.counters().episodes;
         let seed = seeds::episode_seed(master, 0, episode);
         let ep = run_episode(
@@ -785,10 +787,20 @@ pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result
             checkpoint(&mut trainer, &replay, &replay_rng)?;
         }
     }
+    // The end of the run, or Ctrl-C: save it as it stands.
     if trainer.checkpoint_pending() {
         checkpoint(&mut trainer, &replay, &replay_rng)?;
     }
-    trainer.finish()
+    let report = trainer.finish()?;
+    if interrupted() {
+        return Err(Interrupted(format!(
+            "interrupted after {} episodes: the run is saved, go on with `learner train-local --resume {}`",
+            report.episodes,
+            run_dir.display()
+        ))
+        .into());
+    }
+    Ok(report)
 }
 
 /// Loads the run of `checkpoint` (its sibling config.toml) and evaluates its deployed

@@ -124,13 +124,20 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     common::cli::BadInput("--capacity and --batch must be >= 1".into()).into(),
                 );
             }
-            let b = replay::bench::bench_buffer(capacity, batch, 2_000_000, 20_000);
+            let b = replay::bench::bench_buffer(capacity, batch, 2_000_000, 20_000)?;
             if json {
                 println!("{}", serde_json::to_string(&b)?);
             } else {
                 println!(
-                    "capacity {}: {:.2e} inserts/s, {:.0} batches of {} per s ({} B per transition)",
-                    b.capacity, b.inserts_per_s, b.batches_per_s, b.batch, b.transition_bytes
+                    "capacity {}: {:.2e} inserts/s, {:.0} batches of {} per s ({} B per transition); snapshot {:.1} MB: write {:.3} s, read {:.3} s",
+                    b.capacity,
+                    b.inserts_per_s,
+                    b.batches_per_s,
+                    b.batch,
+                    b.transition_bytes,
+                    b.snapshot_bytes as f64 / 1e6,
+                    b.snapshot_write_s,
+                    b.snapshot_read_s
                 );
             }
         }

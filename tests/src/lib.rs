@@ -51,7 +51,12 @@ pub fn run(mut cmd: Command, timeout: Duration) -> Output {
     cmd.stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
-    let mut child = cmd.spawn().expect("spawn");
+    wait_with_watchdog(cmd.spawn().expect("spawn"), timeout)
+}
+
+/// Waits for `child` and collects its output, killing it after `timeout`; panics on a
+/// time-out.
+pub fn wait_with_watchdog(mut child: std::process::Child, timeout: Duration) -> Output {
     let start = Instant::now();
     loop {
         match child.try_wait().expect("wait") {
@@ -59,7 +64,7 @@ pub fn run(mut cmd: Command, timeout: Duration) -> Output {
             None if start.elapsed() > timeout => {
                 let _ = child.kill();
                 let _ = child.wait();
-                panic!("{cmd:?} did not finish within {timeout:?}");
+                panic!("process {} did not finish within {timeout:?}", child.id());
             }
             None => std::thread::sleep(Duration::from_millis(20)),
         }

@@ -350,3 +350,70 @@ fn a_resumed_run_goes_on_exactly_where_its_checkpoint_stopped() {
     );
     std::fs::remove_dir_all(&runs).ok();
 }
+
+#[test]
+fn ctrl_c_saves_a_train_local_run_and_it_resumes_exactly() {
+    let runs = runs_dir("sigint");
+    let dir = runs.join("stopped");
+    let runs_set = format!("train.runs_dir=\"{}\"", runs.display());
+    let mut c = bin("learner");
+    c.args([
+        "train-local",
+        "--config",
+        "configs/pendulum/sac.toml",
+        "--run-id",
+        "stopped",
+    ])
+    .args(["--set", "train.total_env_steps=1000000", "--set", &runs_set])
+    .stdout(std::process::Stdio::piped())
+    .stderr(std::process::Stdio::piped());
+    let child = c.spawn().unwrap();
+    let start = std::time::Instant::now();
+    while !dir.join("progress.json").exists() {
+        assert!(start.elapsed() < LIMIT, "no progress");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+    let out = tests::wait_with_watchdog(child, LIMIT);
+    let (_, stderr) = texts(&out);
+    assert_eq!(out.status.code(), Some(130), "{stderr}");
+    assert!(stderr.contains("train-local --resume"), "{stderr}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    let stopped = report["episodes"].as_u64().unwrap();
+    assert_eq!(
+        std::fs::read_to_string(dir.join("checkpoints/latest")).unwrap(),
+        format!("{stopped:010}"),
+        "saved as it stood"
+    );
+    // SAC has no schedule, so the total does not change its course: resumed to a total a
+    // few episodes on, the run equals one that went there in one go.
+    let total = format!("train.total_env_steps={}", (stopped + 3) * 200);
+    let out = resume(&dir, &["--set", &total]);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    let mut c = bin("learner");
+    c.args([
+        "train-local",
+        "--config",
+        "configs/pendulum/sac.toml",
+        "--run-id",
+        "whole",
+    ])
+    .args(["--set", &total, "--set", &runs_set]);
+    let out = run(c, LIMIT);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    tests::assert_same_files(
+        &dir,
+        &runs.join("whole"),
+        &[
+            "episodes.csv",
+            "updates.csv",
+            "eval.csv",
+            "checkpoint.safetensors",
+        ],
+        "stopped with Ctrl-C and resumed against one run",
+    );
+    std::fs::remove_dir_all(&runs).ok();
+}
