@@ -240,3 +240,82 @@ fn a_run_stopped_with_ctrl_c_resumes_as_if_never_stopped() {
     std::fs::remove_dir_all(&dir).ok();
     std::fs::remove_dir_all(&ref_dir).ok();
 }
+
+#[test]
+fn a_run_of_two_actors_resumes_and_reaches_its_end() {
+    // Not lockstep (each actor may run an episode ahead): the episodes in flight at the
+    // stop are left out of the checkpoint and played again; every actor goes on after its
+    // own accounted episodes.
+    let id = unique("resume2");
+    let sets = [
+        "train.total_env_steps=16000",
+        "algo.gradient_steps=100",
+        "train.eval_episodes=1",
+        "train.checkpoint_every=10",
+    ];
+    let dir = workspace_root().join("runs").join(&id);
+    let child = launcher(
+        &[
+            "2",
+            "--config",
+            "configs/pendulum/sac.toml",
+            "--run-id",
+            &id,
+        ],
+        &sets,
+    );
+    let start = Instant::now();
+    while !dir.join("checkpoints/latest").exists() {
+        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status();
+    let (code, _, stderr) = finish(child, &id);
+    assert_eq!(code, Some(130), "{stderr}");
+    let stopped = json(dir.join("counters/learner.json"));
+    let per_actor = |v: &serde_json::Value| -> Vec<u64> {
+        v["per_actor_episodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_u64().unwrap())
+            .collect()
+    };
+    let before = per_actor(&stopped);
+
+    let child = launcher(&["--resume", dir.to_str().unwrap()], &[]);
+    let (code, _, stderr) = finish(child, &id);
+    assert_eq!(code, Some(0), "{stderr}");
+    let (learner, replay) = (
+        json(dir.join("counters/learner.json")),
+        json(dir.join("counters/replay.json")),
+    );
+    assert_eq!(learner["resumed"], 1, "{learner}");
+    assert!(learner["env_steps"].as_u64().unwrap() >= 16000, "{learner}");
+    let after = per_actor(&learner);
+    assert!(
+        after.iter().zip(&before).all(|(a, b)| a > b),
+        "both actors went on: {before:?} -> {after:?}"
+    );
+    assert_eq!(
+        after.iter().sum::<u64>(),
+        learner["episodes"].as_u64().unwrap()
+    );
+    assert!(replay["restored"].as_u64().unwrap() > 0, "{replay}");
+    assert_eq!(replay["discarded"], 0, "{replay}");
+    // The episodes CSV holds each episode once: 200 steps each, the env-step column rises.
+    let csv = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
+    let steps: Vec<u64> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(steps.len() as u64, learner["episodes"].as_u64().unwrap());
+    assert!(steps
+        .iter()
+        .enumerate()
+        .all(|(i, &s)| s == 200 * (i as u64 + 1)));
+    std::fs::remove_dir_all(&dir).ok();
+}
