@@ -116,9 +116,9 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
         };
     // A full checkpoint: replay saves the transitions of the accounted episodes, then the
     // learner its state beside them.
-    let checkpoint = |trainer: &mut Trainer,
-                      accounted: &Cut,
-                      c: &mut LearnerCounters|
+    let save_full = |trainer: &mut Trainer,
+                     accounted: &Cut,
+                     c: &mut LearnerCounters|
      -> anyhow::Result<()> {
         let episodes = trainer.counters().episodes;
         let pending = snapshots
@@ -253,13 +253,13 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
             // Checkpoint before the new weights go out: in lockstep no actor has started
             // an episode past the checkpoint yet.
             if trainer.checkpoint_due() {
-                checkpoint(&mut trainer, &accounted, &mut c)?;
+                save_full(&mut trainer, &accounted, &mut c)?;
             }
             publish(&trainer, &accounted, &mut header)?;
         }
         // The end of the run, or an interruption: save it as it stands.
         if trainer.checkpoint_pending() {
-            checkpoint(&mut trainer, &accounted, &mut c)?;
+            save_full(&mut trainer, &accounted, &mut c)?;
         }
         Ok(())
     })();

@@ -236,7 +236,7 @@ pub struct Trainer {
 }
 
 /// A run's latest full checkpoint, read and checked ([`Trainer::read_checkpoint`]).
-pub struct Checkpoint {
+pub struct LatestCheckpoint {
     pub dir: PathBuf,
     pub state: ResumeState,
     learner: Box<dyn Learner>,
@@ -321,7 +321,7 @@ impl Trainer {
     /// Reads and checks the latest full checkpoint of the run in `run_dir` (nothing is
     /// written): a missing checkpoint, one of another method or layout, or CSVs shorter
     /// than it are bad input.
-    pub fn read_checkpoint(cfg: &Config, run_dir: &Path) -> anyhow::Result<Checkpoint> {
+    pub fn read_checkpoint(cfg: &Config, run_dir: &Path) -> anyhow::Result<LatestCheckpoint> {
         let bad = |e: anyhow::Error| BadInput(format!("{e:#}"));
         let dir = checkpoints::latest(run_dir)?;
         let state_path = dir.join("resume.json");
@@ -337,6 +337,14 @@ impl Trainer {
             Csv::read_prefix(&run_dir.join(name), header, rows).map_err(bad)
         };
         let [episode_rows, update_rows, eval_rows] = state.rows;
+        if episode_rows != counters.episodes {
+            return Err(BadInput(format!(
+                "{}: {episode_rows} episode rows for {} episodes in learner.safetensors: not one checkpoint",
+                state_path.display(),
+                counters.episodes
+            ))
+            .into());
+        }
         let csvs = (
             prefix("episodes.csv", Some(&episode_columns(&spec)), episode_rows)?,
             match update_rows {
@@ -345,7 +353,7 @@ impl Trainer {
             },
             prefix("eval.csv", Some(&EVAL_COLUMNS), eval_rows)?,
         );
-        Ok(Checkpoint {
+        Ok(LatestCheckpoint {
             dir,
             state,
             learner,
@@ -357,7 +365,11 @@ impl Trainer {
     /// The trainer of the run in `run_dir` as `checkpoint` left it: its learner and
     /// counters, the CSVs cut back to its rows, and `config.toml` the config resumed with
     /// (the earlier one kept as `config.<n>.toml` when `--set` changed it).
-    pub fn resume(cfg: &Config, run_dir: &Path, checkpoint: Checkpoint) -> anyhow::Result<Self> {
+    pub fn resume(
+        cfg: &Config,
+        run_dir: &Path,
+        checkpoint: LatestCheckpoint,
+    ) -> anyhow::Result<Self> {
         tch::set_num_threads(cfg.train.threads as i32);
         let spec = env::make(cfg.run.task, &cfg.env).spec().clone();
         let (episodes, updates, eval) = checkpoint.csvs;
@@ -743,9 +755,9 @@ pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result
     let mut agent = Agent::new(cfg, &spec);
     agent.set_weights(trainer.counters().weight_version, trainer.policies())?;
     // One actor: the episodes trained on are its first `episodes`.
-    let checkpoint = |trainer: &mut Trainer,
-                      replay: &ReplayBuffer<Transition>,
-                      rng: &common::Rng|
+    let save_full = |trainer: &mut Trainer,
+                     replay: &ReplayBuffer<Transition>,
+                     rng: &common::Rng|
      -> anyhow::Result<()> {
         let mut cut = Cut::default();
         cut.episodes[0] = trainer.counters().episodes as u32;
@@ -784,12 +796,12 @@ pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result
             agent.set_weights(trainer.counters().weight_version, trainer.policies())?;
         }
         if trainer.checkpoint_due() {
-            checkpoint(&mut trainer, &replay, &replay_rng)?;
+            save_full(&mut trainer, &replay, &replay_rng)?;
         }
     }
     // The end of the run, or Ctrl-C: save it as it stands.
     if trainer.checkpoint_pending() {
-        checkpoint(&mut trainer, &replay, &replay_rng)?;
+        save_full(&mut trainer, &replay, &replay_rng)?;
     }
     let report = trainer.finish()?;
     if interrupted() {
