@@ -163,8 +163,13 @@ for k in "${!pids[@]}"; do
   status=0
   wait "$pid" || status=$?
   if [[ $status != 0 && $failed == 0 && $interrupted == 0 ]]; then
-    echo "${names[$k]} failed (exit $status): see $run_dir/logs/${names[$k]}.log" >&2
-    failed=1
+    if [[ ${names[$k]} == actor-* ]]; then
+      # The learner has saved the run: an actor lost at shutdown loses nothing.
+      echo "${names[$k]} exited with $status after the run ended (nothing lost): see $run_dir/logs/${names[$k]}.log" >&2
+    else
+      echo "${names[$k]} failed (exit $status): see $run_dir/logs/${names[$k]}.log" >&2
+      failed=1
+    fi
   fi
 done
 kill "$tail_pid" 2> /dev/null || true

@@ -92,11 +92,13 @@ fn a_killed_actor_is_restarted_and_the_run_goes_on() {
     let child = launch(
         &id,
         &[
-            "train.total_env_steps=4000",
+            "train.total_env_steps=8000",
             "algo.gradient_steps=100",
             "train.eval_episodes=1",
         ],
     );
+    // Well inside the run (~6 s alone): an actor killed once the learner has ended loses
+    // nothing and is not restarted.
     kill_when_running(&id, "actor run", Duration::from_millis(1500));
     let (code, _, stderr) = finish(child, &id);
     let dir = workspace_root().join("runs").join(&id);
@@ -111,7 +113,7 @@ fn a_killed_actor_is_restarted_and_the_run_goes_on() {
     );
     assert_eq!(learner["restarts"], 1, "{learner}");
     assert!(
-        learner["env_steps"].as_u64().unwrap() >= 4000,
+        learner["env_steps"].as_u64().unwrap() >= 8000,
         "the run reached its end: {learner}"
     );
     // The killed actor's unfinished episode never reached replay (episodes go out at
