@@ -136,10 +136,12 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
             {
                 break *r.payload();
             }
-            anyhow::ensure!(
-                since.elapsed() < timeout,
-                "learner: replay did not save its buffer for checkpoint {episodes} within {timeout:?}"
-            );
+            replay_alive(
+                &bus,
+                since,
+                timeout,
+                &format!("replay did not save its buffer for checkpoint {episodes}"),
+            )?;
             ipc::wait(&listener, Duration::from_millis(5));
         };
         anyhow::ensure!(
@@ -224,6 +226,7 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
                 c.max_policy_lag = c.max_policy_lag.max(lag);
                 let train = k + 1 == take;
                 let mut sampler = Sampler {
+                    bus: &bus,
                     client: &client,
                     listener: &listener,
                     wake_replay: &wake_replay,
@@ -290,11 +293,28 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
     Ok((report, c))
 }
 
+/// How long a wait for replay may go on after SIGINT / SIGTERM: a live replay keeps serving
+/// while it shuts down and answers within milliseconds (a 1e6-transition snapshot: ~1 s).
+const INTERRUPTED_PATIENCE: Duration = Duration::from_secs(5);
+
+/// Fails a wait for replay (`what` it is waiting for) that began at `since` once it took
+/// `timeout`, or [`INTERRUPTED_PATIENCE`] after an interruption.
+fn replay_alive(bus: &Bus, since: Instant, timeout: Duration, what: &str) -> anyhow::Result<()> {
+    let waited = since.elapsed();
+    anyhow::ensure!(waited < timeout, "learner: {what} for {timeout:?}");
+    anyhow::ensure!(
+        !(bus.terminated() && waited > INTERRUPTED_PATIENCE),
+        "learner: interrupted, and {what} for {INTERRUPTED_PATIENCE:?}"
+    );
+    Ok(())
+}
+
 /// Fetches the batches of one update block from replay, one request ahead: the next
 /// batch is asked for before the current one is trained on, so replay samples while the
 /// learner computes. Requests are served in order from replay's one seeded stream, so
 /// the batches are the same as without the overlap.
 struct Sampler<'a> {
+    bus: &'a Bus,
     client: &'a ipc::SampleClient,
     listener: &'a ipc::Listener,
     wake_replay: &'a ipc::Notifier,
@@ -339,11 +359,7 @@ impl Sampler<'_> {
                 out.extend_from_slice(response.payload());
                 break;
             }
-            anyhow::ensure!(
-                since.elapsed() < self.timeout,
-                "learner: no sample from replay for {:?}",
-                self.timeout
-            );
+            replay_alive(self.bus, since, self.timeout, "no sample from replay")?;
             ipc::wait(self.listener, Duration::from_millis(2));
         }
         self.remaining = self.remaining.saturating_sub(1);
