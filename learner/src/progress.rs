@@ -29,12 +29,16 @@ pub fn watch(dir: &Path, pid: Option<u32>) -> anyhow::Result<()> {
         if let Some(p) = read(dir) {
             bar.set_length(p.total_env_steps.max(1));
             bar.set_position(p.env_steps.min(p.total_env_steps));
+            if last.is_none() {
+                // A resumed run starts part-way: the ETA counts from here.
+                bar.reset_eta();
+            }
             let t = p.elapsed_s.max(1e-9);
             bar.set_message(format!(
                 "episode {} | {:.1} episodes/s | {:.0} learner steps/s | weights v{} | last 20: success {:.0} %, return {:.1}",
                 p.episodes,
-                p.episodes as f64 / t,
-                p.learner_steps as f64 / t,
+                p.episodes.saturating_sub(p.started_episodes) as f64 / t,
+                p.learner_steps.saturating_sub(p.started_learner_steps) as f64 / t,
                 p.weight_version,
                 100.0 * p.recent_success,
                 p.recent_return

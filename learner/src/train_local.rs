@@ -227,6 +227,8 @@ pub struct Trainer {
     start: Instant,
     learner_time: f64,
     last_progress: Instant,
+    /// Where this process started (a resumed run: the checkpoint's counters).
+    started: Counters,
     /// Episodes at the last full checkpoint.
     last_checkpoint: u64,
     /// Update blocks dropped for a non-finite value (`train.on_non_finite = "skip"`), in
@@ -273,6 +275,11 @@ pub struct Progress {
     pub recent_success: f64,
     pub elapsed_s: f64,
     pub done: bool,
+    /// Episodes and learner steps when this process started (a resumed run), for the rates.
+    #[serde(default)]
+    pub started_episodes: u64,
+    #[serde(default)]
+    pub started_learner_steps: u64,
 }
 
 /// The columns of episodes.csv for an env of `spec`.
@@ -380,6 +387,7 @@ impl Trainer {
         );
         let mut t = Self::with_files(cfg, run_dir, &spec, checkpoint.learner, csvs);
         t.counters = checkpoint.counters;
+        t.started = checkpoint.counters;
         t.recent = checkpoint.state.recent.iter().copied().collect();
         t.skipped_blocks = checkpoint.state.skipped_blocks;
         t.last_checkpoint = t.counters.episodes;
@@ -411,6 +419,7 @@ impl Trainer {
             start: Instant::now(),
             learner_time: 0.0,
             last_progress: Instant::now(),
+            started: Counters::default(),
             last_checkpoint: 0,
             skipped_blocks: 0,
             skips_in_a_row: 0,
@@ -660,6 +669,8 @@ impl Trainer {
             recent_success,
             elapsed_s: self.start.elapsed().as_secs_f64(),
             done,
+            started_episodes: self.started.episodes,
+            started_learner_steps: self.started.learner_steps,
         };
         let tmp = self.run_dir.join("progress.json.tmp");
         std::fs::write(&tmp, serde_json::to_string(&p)?)?;

@@ -270,6 +270,14 @@ fn a_resumed_run_goes_on_exactly_where_its_checkpoint_stopped() {
     std::fs::write(part.join("checkpoints/latest"), "0000000002").unwrap();
     let out = resume(&part, &[]);
     assert!(out.status.success(), "{}", texts(&out).1);
+    // Its progress rates count from where this process started.
+    let progress: serde_json::Value =
+        serde_json::from_str(&String::from_utf8(read(&part, "progress.json")).unwrap()).unwrap();
+    assert_eq!(
+        (&progress["started_episodes"], &progress["episodes"]),
+        (&serde_json::json!(2), &serde_json::json!(3)),
+        "{progress}"
+    );
     tests::assert_same_files(
         &part,
         &full,
