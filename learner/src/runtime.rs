@@ -128,22 +128,18 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
             })
             .map_err(|e| anyhow::anyhow!("send snapshot request: {e:?}"))?;
         let _ = wake_replay.notify();
-        let since = Instant::now();
-        let done = loop {
-            if let Some(r) = pending
-                .receive()
-                .map_err(|e| anyhow::anyhow!("receive snapshot response: {e:?}"))?
-            {
-                break *r.payload();
-            }
-            replay_alive(
-                &bus,
-                since,
-                timeout,
-                &format!("replay did not save its buffer for checkpoint {episodes}"),
-            )?;
-            ipc::wait(&listener, Duration::from_millis(5));
-        };
+        let done = await_replay(
+            &bus,
+            &listener,
+            timeout,
+            &format!("replay did not save its buffer for checkpoint {episodes}"),
+            || {
+                Ok(pending
+                    .receive()
+                    .map_err(|e| anyhow::anyhow!("receive snapshot response: {e:?}"))?
+                    .map(|r| *r.payload()))
+            },
+        )?;
         anyhow::ensure!(
             done.ok == 1,
             "learner: replay could not save its buffer for checkpoint {episodes} (see logs/replay.log)"
@@ -297,16 +293,29 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
 /// while it shuts down and answers within milliseconds (a 1e6-transition snapshot: ~1 s).
 const INTERRUPTED_PATIENCE: Duration = Duration::from_secs(5);
 
-/// Fails a wait for replay (`what` it is waiting for) that began at `since` once it took
-/// `timeout`, or [`INTERRUPTED_PATIENCE`] after an interruption.
-fn replay_alive(bus: &Bus, since: Instant, timeout: Duration, what: &str) -> anyhow::Result<()> {
-    let waited = since.elapsed();
-    anyhow::ensure!(waited < timeout, "learner: {what} for {timeout:?}");
-    anyhow::ensure!(
-        !(bus.terminated() && waited > INTERRUPTED_PATIENCE),
-        "learner: interrupted, and {what} for {INTERRUPTED_PATIENCE:?}"
-    );
-    Ok(())
+/// Polls `receive` for replay's answer, sleeping on the learner's wake-up event between
+/// polls; fails (saying `what` did not come) after `timeout`, or [`INTERRUPTED_PATIENCE`]
+/// after an interruption.
+fn await_replay<T>(
+    bus: &Bus,
+    listener: &ipc::Listener,
+    timeout: Duration,
+    what: &str,
+    mut receive: impl FnMut() -> anyhow::Result<Option<T>>,
+) -> anyhow::Result<T> {
+    let since = Instant::now();
+    loop {
+        if let Some(answer) = receive()? {
+            return Ok(answer);
+        }
+        let waited = since.elapsed();
+        anyhow::ensure!(waited < timeout, "learner: {what} for {timeout:?}");
+        anyhow::ensure!(
+            !(bus.terminated() && waited > INTERRUPTED_PATIENCE),
+            "learner: interrupted, and {what} for {INTERRUPTED_PATIENCE:?}"
+        );
+        ipc::wait(listener, Duration::from_millis(2));
+    }
 }
 
 /// Fetches the batches of one update block from replay, one request ahead: the next
@@ -349,19 +358,21 @@ impl Sampler<'_> {
             self.send()?;
         }
         let pending = self.pending.take().expect("a request in flight");
-        let since = Instant::now();
-        loop {
-            if let Some(response) = pending
-                .receive()
-                .map_err(|e| anyhow::anyhow!("receive sample response: {e:?}"))?
-            {
-                out.clear();
-                out.extend_from_slice(response.payload());
-                break;
-            }
-            replay_alive(self.bus, since, self.timeout, "no sample from replay")?;
-            ipc::wait(self.listener, Duration::from_millis(2));
-        }
+        await_replay(
+            self.bus,
+            self.listener,
+            self.timeout,
+            "no sample from replay",
+            || {
+                Ok(pending
+                    .receive()
+                    .map_err(|e| anyhow::anyhow!("receive sample response: {e:?}"))?
+                    .map(|response| {
+                        out.clear();
+                        out.extend_from_slice(response.payload());
+                    }))
+            },
+        )?;
         self.remaining = self.remaining.saturating_sub(1);
         if self.remaining > 0 {
             self.send()?;

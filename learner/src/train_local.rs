@@ -241,6 +241,7 @@ pub struct Trainer {
 pub struct LatestCheckpoint {
     pub dir: PathBuf,
     pub state: ResumeState,
+    spec: env::EnvSpec,
     learner: Box<dyn Learner>,
     counters: Counters,
     csvs: (CsvPrefix, Option<CsvPrefix>, CsvPrefix),
@@ -363,6 +364,7 @@ impl Trainer {
         Ok(LatestCheckpoint {
             dir,
             state,
+            spec,
             learner,
             counters,
             csvs,
@@ -378,14 +380,13 @@ impl Trainer {
         checkpoint: LatestCheckpoint,
     ) -> anyhow::Result<Self> {
         tch::set_num_threads(cfg.train.threads as i32);
-        let spec = env::make(cfg.run.task, &cfg.env).spec().clone();
         let (episodes, updates, eval) = checkpoint.csvs;
         let csvs = (
             episodes.reopen()?,
             updates.map(CsvPrefix::reopen).transpose()?,
             eval.reopen()?,
         );
-        let mut t = Self::with_files(cfg, run_dir, &spec, checkpoint.learner, csvs);
+        let mut t = Self::with_files(cfg, run_dir, &checkpoint.spec, checkpoint.learner, csvs);
         t.counters = checkpoint.counters;
         t.started = checkpoint.counters;
         t.recent = checkpoint.state.recent.iter().copied().collect();
