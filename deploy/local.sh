@@ -78,6 +78,7 @@ actors=${#first_gens[@]}
 mkdir -p "$run_dir/logs"
 cd "$root"
 names=()
+logs=()
 pids=()
 gens=()
 restarts=()
@@ -87,6 +88,7 @@ start() { # slot name generation command...
   [[ $gen != 0 ]] && log=$name.g$gen
   "$@" >> "$run_dir/logs/$log.out" 2>> "$run_dir/logs/$log.log" &
   names[$slot]=$name
+  logs[$slot]=$run_dir/logs/$log.log
   pids[$slot]=$!
   gens[$slot]=$gen
 }
@@ -107,6 +109,11 @@ else
 fi
 tail_pid=$!
 
+# A process that ended the run by dying: its name, exit code and last log lines.
+died() { # slot status
+  echo "${names[$1]} died (exit $2): stopping the run; the end of ${logs[$1]}:" >&2
+  tail -n 5 "${logs[$1]}" 2> /dev/null | sed 's/^/  /' >&2 || true
+}
 stopping=0
 stop_all() {
   stopping=1
@@ -137,7 +144,7 @@ while kill -0 "$learner_pid" 2> /dev/null; do
       echo "$name died (exit $status): restarting it (generation $gen)" >&2
       start "$k" "$name" "$gen" "$bin/actor" run "${common[@]}" --actor "${name#actor-}" --generation "$gen"
     else
-      echo "$name died (exit $status): see $run_dir/logs/$name.log; stopping the run" >&2
+      died "$k" "$status"
       failed=1
       stop_all
     fi
@@ -148,7 +155,7 @@ status=0
 wait "$learner_pid" || status=$?
 pids[1]=0
 if [[ $status != 0 && $stopping == 0 ]]; then
-  echo "learner died (exit $status): see $run_dir/logs/learner.log; stopping the run" >&2
+  died 1 "$status"
   failed=1
   stop_all
 fi
@@ -165,9 +172,9 @@ for k in "${!pids[@]}"; do
   if [[ $status != 0 && $failed == 0 && $interrupted == 0 ]]; then
     if [[ ${names[$k]} == actor-* ]]; then
       # The learner has saved the run: an actor lost at shutdown loses nothing.
-      echo "${names[$k]} exited with $status after the run ended (nothing lost): see $run_dir/logs/${names[$k]}.log" >&2
+      echo "${names[$k]} exited with $status after the run ended (nothing lost): see ${logs[$k]}" >&2
     else
-      echo "${names[$k]} failed (exit $status): see $run_dir/logs/${names[$k]}.log" >&2
+      echo "${names[$k]} failed (exit $status): see ${logs[$k]}" >&2
       failed=1
     fi
   fi

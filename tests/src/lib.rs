@@ -72,6 +72,21 @@ pub fn wait_with_watchdog(mut child: std::process::Child, timeout: Duration) -> 
 }
 
 /// stdout and stderr as text.
+/// The last lines of every process log of the run in `run_dir`, for failure messages.
+pub fn run_logs(run_dir: &std::path::Path) -> String {
+    let mut s = String::new();
+    let Ok(dir) = std::fs::read_dir(run_dir.join("logs")) else {
+        return format!("(no logs in {})", run_dir.display());
+    };
+    for f in dir.flatten() {
+        let text = std::fs::read_to_string(f.path()).unwrap_or_default();
+        let lines: Vec<&str> = text.lines().collect();
+        let tail = lines[lines.len().saturating_sub(15)..].join("\n");
+        s += &format!("--- {}\n{tail}\n", f.path().display());
+    }
+    s
+}
+
 pub fn texts(out: &Output) -> (String, String) {
     (
         String::from_utf8_lossy(&out.stdout).into_owned(),
@@ -257,23 +272,7 @@ impl Cluster {
 
     /// All processes' logs, for failure messages.
     pub fn logs(&self) -> String {
-        let mut s = String::new();
-        if let Ok(dir) = std::fs::read_dir(self.run_dir.join("logs")) {
-            for f in dir.flatten() {
-                let text = std::fs::read_to_string(f.path()).unwrap_or_default();
-                let tail: String = text
-                    .lines()
-                    .rev()
-                    .take(15)
-                    .collect::<Vec<_>>()
-                    .into_iter()
-                    .rev()
-                    .collect::<Vec<_>>()
-                    .join("\n");
-                s += &format!("--- {}\n{tail}\n", f.path().display());
-            }
-        }
-        s
+        run_logs(&self.run_dir)
     }
 
     /// Shared-memory files of this cluster's nodes and services still in /dev/shm (the one

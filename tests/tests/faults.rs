@@ -59,24 +59,63 @@ fn kill_when_running(id: &str, what: &str, after: Duration) {
     let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
 }
 
+/// Kills the launcher of run `id` and every process of the run (a failed test's cleanup).
+fn kill_run(child: &mut std::process::Child, id: &str) {
+    let _ = child.kill();
+    for what in ["replay run", "learner run", "actor run"] {
+        if let Some(p) = pid_of(id, what) {
+            let _ = Command::new("kill").args(["-9", &p.to_string()]).status();
+        }
+    }
+}
+
+fn run_dir(id: &str) -> std::path::PathBuf {
+    workspace_root().join("runs").join(id)
+}
+
 fn finish(child: std::process::Child, id: &str) -> (Option<i32>, String, String) {
     let start = Instant::now();
     let mut child = child;
     while child.try_wait().unwrap().is_none() {
         if start.elapsed() > WATCHDOG {
-            let _ = child.kill();
-            for what in ["replay run", "learner run", "actor run"] {
-                if let Some(p) = pid_of(id, what) {
-                    let _ = Command::new("kill").args(["-9", &p.to_string()]).status();
-                }
-            }
-            panic!("run {id} did not finish within {WATCHDOG:?}");
+            kill_run(&mut child, id);
+            panic!(
+                "run {id} did not finish within {WATCHDOG:?}\n{}",
+                tests::run_logs(&run_dir(id))
+            );
         }
         std::thread::sleep(Duration::from_millis(100));
     }
     let out = child.wait_with_output().unwrap();
     let (stdout, stderr) = texts(&out);
     (out.status.code(), stdout, stderr)
+}
+
+/// Waits until run `id` has written its first full checkpoint; fails with the launcher's
+/// output and the run's logs if the launcher ends first or none comes within two minutes.
+fn await_first_checkpoint(child: std::process::Child, id: &str) -> std::process::Child {
+    let mut child = child;
+    let start = Instant::now();
+    while !run_dir(id).join("checkpoints/latest").exists() {
+        if child.try_wait().unwrap().is_some() {
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "the launcher ended ({:?}) before the first checkpoint: {}\n{}",
+                out.status.code(),
+                texts(&out).1,
+                tests::run_logs(&run_dir(id))
+            );
+        }
+        if start.elapsed() > Duration::from_secs(120) {
+            kill_run(&mut child, id);
+            panic!(
+                "no checkpoint within 2 min\n{}",
+                tests::run_logs(&run_dir(id))
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child
 }
 
 fn json(path: std::path::PathBuf) -> serde_json::Value {
@@ -191,17 +230,18 @@ fn a_run_stopped_with_ctrl_c_resumes_as_if_never_stopped() {
     ];
     let root = workspace_root();
     let dir = root.join("runs").join(&id);
+    let start = Instant::now();
+    // Where the time went, shown if the test fails.
+    let phase = |what: &str| eprintln!("{what} after {:.1} s", start.elapsed().as_secs_f64());
     let child = launcher(&["--config", config, "--run-id", &id], &sets);
     // Ctrl-C once the first periodic checkpoint is there.
-    let start = Instant::now();
-    while !dir.join("checkpoints/latest").exists() {
-        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let child = await_first_checkpoint(child, &id);
     let _ = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status();
+    phase("first checkpoint");
     let (code, _, stderr) = finish(child, &id);
+    phase("stopped");
     assert_eq!(code, Some(130), "{stderr}");
     let stopped: serde_json::Value = json(dir.join("report.json"));
     let at = stopped["episodes"].as_u64().unwrap();
@@ -214,6 +254,7 @@ fn a_run_stopped_with_ctrl_c_resumes_as_if_never_stopped() {
 
     let child = launcher(&["--resume", dir.to_str().unwrap()], &[]);
     let (code, _, stderr) = finish(child, &id);
+    phase("resumed run ended");
     assert_eq!(code, Some(0), "{stderr}");
     let learner = json(dir.join("counters/learner.json"));
     assert_eq!(learner["resumed"], 1, "{learner}");
@@ -226,6 +267,7 @@ fn a_run_stopped_with_ctrl_c_resumes_as_if_never_stopped() {
         local.args(["--set", s]);
     }
     let out = tests::run(local, WATCHDOG);
+    phase("train-local reference ended");
     assert!(out.status.success(), "{}", texts(&out).1);
     let ref_dir = root.join("runs").join(&reference);
     tests::assert_same_files(
@@ -266,11 +308,7 @@ fn a_run_of_two_actors_resumes_and_reaches_its_end() {
         ],
         &sets,
     );
-    let start = Instant::now();
-    while !dir.join("checkpoints/latest").exists() {
-        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let child = await_first_checkpoint(child, &id);
     let _ = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status();
