@@ -42,17 +42,21 @@ fn launcher(args: &[&str], sets: &[&str]) -> std::process::Child {
     c.spawn().expect("launch")
 }
 
-/// Waits for `what` of run `id` to appear, then kills it with SIGKILL.
-fn kill_when_running(id: &str, what: &str, after: Duration) {
+/// Waits for `what` of run `id` to appear, then kills it with SIGKILL; if it never
+/// appears, stops the run and fails with its logs.
+fn kill_when_running(child: &mut std::process::Child, id: &str, what: &str, after: Duration) {
     let start = Instant::now();
     let pid = loop {
         if let Some(p) = pid_of(id, what) {
             break p;
         }
-        assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "{what} of {id} never started"
-        );
+        if start.elapsed() > Duration::from_secs(60) {
+            kill_run(child, id);
+            panic!(
+                "{what} of {id} never started\n{}",
+                tests::run_logs(&run_dir(id))
+            );
+        }
         std::thread::sleep(Duration::from_millis(100));
     };
     std::thread::sleep(after);
@@ -128,7 +132,7 @@ fn json(path: std::path::PathBuf) -> serde_json::Value {
 #[test]
 fn a_killed_actor_is_restarted_and_the_run_goes_on() {
     let id = unique("fault-actor");
-    let child = launch(
+    let mut child = launch(
         &id,
         &[
             "train.total_env_steps=8000",
@@ -138,9 +142,9 @@ fn a_killed_actor_is_restarted_and_the_run_goes_on() {
     );
     // Well inside the run (~6 s alone): an actor killed once the learner has ended loses
     // nothing and is not restarted.
-    kill_when_running(&id, "actor run", Duration::from_millis(1500));
+    kill_when_running(&mut child, &id, "actor run", Duration::from_millis(1500));
     let (code, _, stderr) = finish(child, &id);
-    let dir = workspace_root().join("runs").join(&id);
+    let dir = run_dir(&id);
     assert_eq!(code, Some(0), "{stderr}");
     assert!(
         stderr.contains("actor-0 died") && stderr.contains("restarting"),
@@ -186,11 +190,11 @@ fn a_killed_actor_is_restarted_and_the_run_goes_on() {
 /// every process, name the dead one and exit 1.
 fn dead_process_stops_the_run(tag: &str, what: &str, name: &str) {
     let id = unique(tag);
-    let child = launch(
+    let mut child = launch(
         &id,
         &["train.total_env_steps=1000000", "algo.gradient_steps=20"],
     );
-    kill_when_running(&id, what, Duration::from_millis(1500));
+    kill_when_running(&mut child, &id, what, Duration::from_millis(1500));
     let (code, _, stderr) = finish(child, &id);
     assert_eq!(code, Some(1), "{stderr}");
     assert!(stderr.contains(&format!("{name} died")), "{stderr}");
@@ -200,7 +204,7 @@ fn dead_process_stops_the_run(tag: &str, what: &str, name: &str) {
             "{what} of {id} is still running"
         );
     }
-    std::fs::remove_dir_all(workspace_root().join("runs").join(&id)).ok();
+    std::fs::remove_dir_all(run_dir(&id)).ok();
 }
 
 #[test]
@@ -229,7 +233,7 @@ fn a_run_stopped_with_ctrl_c_resumes_as_if_never_stopped() {
         "train.checkpoint_every=5",
     ];
     let root = workspace_root();
-    let dir = root.join("runs").join(&id);
+    let dir = run_dir(&id);
     let start = Instant::now();
     // Where the time went, shown if the test fails.
     let phase = |what: &str| eprintln!("{what} after {:.1} s", start.elapsed().as_secs_f64());
@@ -297,7 +301,7 @@ fn a_run_of_two_actors_resumes_and_reaches_its_end() {
         "train.eval_episodes=1",
         "train.checkpoint_every=10",
     ];
-    let dir = workspace_root().join("runs").join(&id);
+    let dir = run_dir(&id);
     let child = launcher(
         &[
             "2",
