@@ -80,6 +80,11 @@ pub struct EnvConfig {
     /// Force limit of each finger's prismatic motor, N (R: 5 N; 1 N is the Coulomb minimum
     /// for the 0.1 kg cube at friction 1).
     pub finger_force: f32,
+    /// Subtracted from the reward of the step on which a failure ends the episode (R, not
+    /// in the paper: 0). The paper's per-step rewards are negative distances, so ending an
+    /// episode early by pushing the cube pays; a penalty of about what the rest of an
+    /// episode would cost takes that incentive away (README, "Failure penalty").
+    pub failure_penalty: f32,
 }
 
 impl Default for EnvConfig {
@@ -90,6 +95,7 @@ impl Default for EnvConfig {
             substeps: 4,
             solver_iterations: 4,
             finger_force: 5.0,
+            failure_penalty: 0.0,
         }
     }
 }
@@ -522,6 +528,11 @@ impl Config {
             "env.finger_force",
             "a positive force in N",
         )?;
+        check(
+            e.failure_penalty >= 0.0 && e.failure_penalty.is_finite(),
+            "env.failure_penalty",
+            "a number >= 0 (the reward subtracted on a failure step)",
+        )?;
         let a = &self.algo;
         check(
             (0.0..1.0).contains(&a.gamma),
@@ -815,6 +826,7 @@ mod tests {
             ),
             ("ebe.w_z=\"sometimes\"", "ebe.w_z", "\"auto\" or a number"),
             ("algo.method=\"ppo\"", "algo.method", "ebe_ac"),
+            ("env.failure_penalty=-1", "env.failure_penalty", ">= 0"),
         ] {
             let msg = Config::load(None, &[set.into()]).unwrap_err().to_string();
             assert!(msg.contains(key) && msg.contains(want), "{set}: {msg}");

@@ -713,6 +713,16 @@ pub fn reward_terms(task: Task, f: &Facts, t: u32) -> [f32; MAX_TERMS] {
     r
 }
 
+/// The reward of a step: the sum of its terms, less `failure_penalty` if a failure ends
+/// the episode there (`env.failure_penalty`; the terms stay the paper's).
+pub fn step_reward(terms: &[f32; MAX_TERMS], outcome: Outcome, failure_penalty: f32) -> f32 {
+    let penalty = match outcome {
+        Outcome::Failure(_) => failure_penalty,
+        _ => 0.0,
+    };
+    terms.iter().sum::<f32>() - penalty
+}
+
 /// The heuristic information z = f(s) of `task` (appendix D.3 and E.3).
 pub fn heuristic(task: Task, f: &Facts) -> Vec<f32> {
     let (object, contacts) = f.object(task);
@@ -914,7 +924,7 @@ impl Env for Ur3Env {
         );
         Step {
             obs: self.observe(&f),
-            reward: terms.iter().sum(),
+            reward: step_reward(&terms, outcome, self.cfg.failure_penalty),
             terms,
             outcome,
         }
@@ -993,6 +1003,21 @@ mod tests {
         assert_eq!(r[5], 0.0);
         f.cube_in_target = true;
         assert_eq!(reward_terms(Task::PickAndDrag, &f, 3)[5], T_MAX - 3.0);
+    }
+
+    #[test]
+    fn the_failure_penalty_comes_off_failure_steps_only() {
+        let terms = [-0.5, 0.25, 1.0, -0.25, 0.0, 0.0];
+        let pushed = Outcome::Failure(Failure::CubePushed);
+        assert_eq!(
+            step_reward(&terms, pushed, 0.0),
+            0.5,
+            "the paper: no penalty"
+        );
+        assert_eq!(step_reward(&terms, pushed, 40.0), -39.5);
+        for other in [Outcome::Running, Outcome::Success, Outcome::TimeOut] {
+            assert_eq!(step_reward(&terms, other, 40.0), 0.5, "{other:?}");
+        }
     }
 
     #[test]
