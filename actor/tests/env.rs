@@ -265,7 +265,7 @@ fn expert_solves_pick_and_lift() {
     let (rate, r) = expert_rate(Task::PickAndLift);
     // Measured: 49 / 50 with the default config and master seed 1 (199 / 200 over 200).
     assert!(rate >= 0.9, "success rate {rate}: {r:?}");
-    assert!(r.mean_terms["success"] > 0.0 && r.mean_terms["grasping"] > 0.0);
+    assert!(r.mean_terms["success_bonus"] > 0.0 && r.mean_terms["grasping"] > 0.0);
 }
 
 #[test]

@@ -852,3 +852,19 @@ pub fn load_learner(
     let c = checkpoint::load(checkpoint_path, learner.as_mut())?;
     Ok((learner, c))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use common::Task;
+
+    #[test]
+    fn episode_columns_are_unique_for_every_task() {
+        for task in [Task::PickAndLift, Task::PickAndDrag, Task::Pendulum] {
+            let env = env::make(task, &Default::default());
+            let columns = episode_columns(env.spec());
+            let unique: std::collections::BTreeSet<_> = columns.iter().collect();
+            assert_eq!(unique.len(), columns.len(), "{task:?}: {columns:?}");
+        }
+    }
+}

@@ -28,7 +28,7 @@ fn expert_prints_one_json_report() {
     for key in ["success_rate", "mean_return", "mean_length"] {
         assert!(v[key].is_number(), "{key} in {v}");
     }
-    for term in ["reaching", "fingers", "grasping", "moving", "success"] {
+    for term in ["reaching", "fingers", "grasping", "moving", "success_bonus"] {
         assert!(v["mean_terms"][term].is_number(), "term {term} in {v}");
     }
     assert!(v["success_rate"].as_f64().unwrap() > 0.0);

@@ -119,14 +119,15 @@ pub mod state {
 }
 
 /// Names of the reward terms, in order.
-pub const LIFT_TERMS: &[&str] = &["reaching", "fingers", "grasping", "moving", "success"];
+/// The paper's r_success is `success_bonus` here: `success` is the episode's outcome flag.
+pub const LIFT_TERMS: &[&str] = &["reaching", "fingers", "grasping", "moving", "success_bonus"];
 pub const DRAG_TERMS: &[&str] = &[
     "reaching",
     "fingers",
     "grasping",
     "moving_stick_cube",
     "moving_cube_target",
-    "success",
+    "success_bonus",
 ];
 
 // Collision groups: arm links, gripper (palm and fingers), objects, table, sensors.
