@@ -71,7 +71,6 @@ pub fn wait_with_watchdog(mut child: std::process::Child, timeout: Duration) -> 
     }
 }
 
-/// stdout and stderr as text.
 /// The last lines of every process log of the run in `run_dir`, for failure messages.
 pub fn run_logs(run_dir: &std::path::Path) -> String {
     let mut s = String::new();
@@ -87,6 +86,7 @@ pub fn run_logs(run_dir: &std::path::Path) -> String {
     s
 }
 
+/// stdout and stderr as text.
 pub fn texts(out: &Output) -> (String, String) {
     (
         String::from_utf8_lossy(&out.stdout).into_owned(),
