@@ -82,8 +82,9 @@ pub struct EnvConfig {
     pub finger_force: f32,
     /// Subtracted from the reward of the step on which a failure ends the episode (R, not
     /// in the paper: 0). The paper's per-step rewards are negative distances, so ending an
-    /// episode early by pushing the cube pays; a penalty of about what the rest of an
-    /// episode would cost takes that incentive away (README, "Failure penalty").
+    /// episode early by pushing the cube pays; a penalty above what a whole episode of
+    /// them costs (Pick-and-Lift: ~1.6 per step, ~165) takes that away (README, "Failure
+    /// penalty": 100 only delays the collapse, 200 holds).
     pub failure_penalty: f32,
 }
 
