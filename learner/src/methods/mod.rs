@@ -99,11 +99,33 @@ pub fn agent_state(prefix: &str, a: &SacAgent, out: &mut Vec<(String, Tensor)>) 
     out.push((key(prefix, "noise"), Tensor::from_slice(&noise)));
 }
 
+/// The saved tensor `name`.
+fn saved<'a>(state: &'a BTreeMap<String, Tensor>, name: &str) -> anyhow::Result<&'a Tensor> {
+    state
+        .get(name)
+        .ok_or_else(|| anyhow::anyhow!("checkpoint has no tensor `{name}`"))
+}
+
+/// The `N` values of the saved tensor `name`, checking their number.
+fn saved_values<T, const N: usize>(
+    state: &BTreeMap<String, Tensor>,
+    name: &str,
+) -> anyhow::Result<[T; N]>
+where
+    Vec<T>: for<'t> TryFrom<&'t Tensor, Error = tch::TchError>,
+{
+    let values = Vec::<T>::try_from(saved(state, name)?)?;
+    values.try_into().map_err(|v: Vec<T>| {
+        anyhow::anyhow!(
+            "checkpoint tensor `{name}` has {} values, expected {N}",
+            v.len()
+        )
+    })
+}
+
 /// Copies a saved tensor into a live one, checking the shape.
 fn restore(state: &BTreeMap<String, Tensor>, name: &str, into: &Tensor) -> anyhow::Result<()> {
-    let saved = state
-        .get(name)
-        .ok_or_else(|| anyhow::anyhow!("checkpoint has no tensor `{name}`"))?;
+    let saved = saved(state, name)?;
     anyhow::ensure!(
         saved.size() == into.size(),
         "checkpoint tensor `{name}` has shape {:?}, this learner expects {:?}",
@@ -129,30 +151,10 @@ pub fn load_agent(
     restore(state, &key(prefix, "critic_adam_m"), &a.critic_opt.m)?;
     restore(state, &key(prefix, "critic_adam_v"), &a.critic_opt.v)?;
     let name = key(prefix, "counters");
-    let c = Vec::<f64>::try_from(
-        state
-            .get(&name)
-            .ok_or_else(|| anyhow::anyhow!("checkpoint has no tensor `{name}`"))?,
-    )?;
-    anyhow::ensure!(
-        c.len() == 6,
-        "checkpoint tensor `{name}` has {} values, expected 6",
-        c.len()
-    );
+    let c: [f64; 6] = saved_values(state, &name)?;
     a.policy_opt.t = c[0] as i64;
     a.critic_opt.t = c[1] as i64;
-    let name = key(prefix, "noise");
-    let noise = Vec::<i64>::try_from(
-        state
-            .get(&name)
-            .ok_or_else(|| anyhow::anyhow!("checkpoint has no tensor `{name}`"))?,
-    )?;
-    let words: [i64; 6] = noise.try_into().map_err(|v: Vec<i64>| {
-        anyhow::anyhow!(
-            "checkpoint tensor `{name}` has {} values, expected 6",
-            v.len()
-        )
-    })?;
+    let words: [i64; 6] = saved_values(state, &key(prefix, "noise"))?;
     a.noise = Rng::from_state(words.map(|w| w as u64));
     match &mut a.temperature {
         Temperature::Learned { log_w, adam, .. } => {
