@@ -1,9 +1,11 @@
 //! How an actor acts: the method's policies run by the pure-Rust forward pass on the
-//! learner's exported weights, EBE-AC's choice between pi_s and pi_z (Eq. 5), and DIAYN's
-//! skill per episode. Used identically by `learner train-local` and the actor process.
+//! learner's exported weights, EBE-AC's choice between pi_s and pi_z (Eq. 5), DIAYN's
+//! skill per episode, and the training aids beyond the paper (an expert start, a random
+//! warm-up). Used identically by `learner train-local` and the actor process.
 
 use crate::env::{Env, EnvSpec, Observation, Outcome, MAX_TERMS};
-use common::config::{Config, Epsilon, Method, Selection};
+use crate::expert::Expert;
+use common::config::{Config, Method, Schedule, Selection};
 use common::policy::{Inputs, Policy, PolicyLayout};
 use common::transition::{fill, Acting, EpisodeId, SKILL_DIM};
 use common::{Rng, Transition};
@@ -47,13 +49,25 @@ pub struct Agent {
     policies: Vec<Policy>,
     version: u64,
     selection: Selection,
-    epsilon: Epsilon,
+    epsilon: Schedule,
     skill_dim: usize,
+    /// The expert-start curriculum: the expert, the share of episodes it starts, and the
+    /// most steps it acts (`[curriculum]`).
+    expert: Option<Expert>,
+    expert_share: Schedule,
+    expert_max_steps: u32,
+    /// The expert acts every step of every episode (a demonstrator).
+    demonstrator: bool,
+    /// Episodes starting before this many env steps act at random (`algo.random_steps`).
+    random_until: f64,
     /// This episode's stream (action noise, policy choice, skill).
     rng: Rng,
-    /// This episode's policy (index into `policies`) and skill.
+    /// This episode's policy (index into `policies`) and skill, the expert steps still to
+    /// come, and whether it acts at random.
     current: usize,
     skill: [f32; SKILL_DIM],
+    expert_steps_left: u32,
+    random: bool,
     buf: Vec<f32>,
 }
 
@@ -81,10 +95,27 @@ impl Agent {
             selection: cfg.ebe.selection,
             epsilon: cfg.ebe.epsilon.clone(),
             skill_dim,
+            expert: (spec.task != common::Task::Pendulum)
+                .then(|| Expert::new(spec.task, cfg.env.action_space)),
+            expert_share: cfg.curriculum.expert_start_share.clone(),
+            expert_max_steps: cfg.curriculum.expert_start_max_steps,
+            demonstrator: false,
+            random_until: cfg.algo.random_steps as f64 / cfg.train.total_env_steps as f64,
             rng: Rng::new(0),
             current: 0,
             skill: [0.0; SKILL_DIM],
+            expert_steps_left: 0,
+            random: false,
             buf: Vec::new(),
+        }
+    }
+
+    /// An agent that is the scripted expert for whole episodes (UR3 tasks), for
+    /// demonstrations.
+    pub fn demonstrator(cfg: &Config, spec: &EnvSpec) -> Self {
+        Self {
+            demonstrator: true,
+            ..Self::new(cfg, spec)
         }
     }
 
@@ -133,14 +164,30 @@ impl Agent {
         }
     }
 
-    /// Starts an episode at training progress `fraction`, drawing from `rng` from now on:
-    /// the DIAYN skill and, with per-episode selection, the policy.
-    pub fn begin_episode(&mut self, fraction: f64, rng: Rng) {
-        self.rng = rng;
+    /// Starts the training episode reset from `episode_seed` at training progress
+    /// `fraction`, drawing from the episode's acting stream from now on: the DIAYN skill
+    /// and, with per-episode selection, the policy; from its curriculum stream, whether and
+    /// how long the expert starts it.
+    pub fn begin_episode(&mut self, fraction: f64, episode_seed: u64) {
+        self.rng = common::seeds::acting_stream(episode_seed);
         for k in &mut self.skill[..self.skill_dim] {
             *k = self.rng.normal() as f32;
         }
         self.current = self.choose(fraction);
+        self.random = fraction < self.random_until;
+        self.expert_steps_left = 0;
+        if let (Some(expert), true) = (&mut self.expert, self.demonstrator) {
+            expert.reset();
+            self.expert_steps_left = u32::MAX;
+        } else if let Some(expert) = &mut self.expert {
+            let share = self.expert_share.at(fraction);
+            let mut draw = common::seeds::curriculum_stream(episode_seed);
+            if share > 0.0 && draw.uniform() < share {
+                expert.reset();
+                let max = self.expert_max_steps as u64;
+                self.expert_steps_left = 1 + (draw.next_u64() % max) as u32;
+            }
+        }
     }
 
     pub fn skill(&self) -> &[f32; SKILL_DIM] {
@@ -156,8 +203,20 @@ impl Agent {
         }
     }
 
-    /// A sampled action for `obs`, and which policy produced it.
+    /// A sampled action for `obs`, and who produced it: the expert at the start of an
+    /// expert-start episode, uniform noise in a warm-up episode, else the policy.
     pub fn act(&mut self, obs: &Observation, fraction: f64, out: &mut [f32]) -> Acting {
+        if let (Some(expert), true) = (&mut self.expert, self.expert_steps_left > 0) {
+            self.expert_steps_left -= 1;
+            out.copy_from_slice(&expert.act(obs)[..out.len()]);
+            return Acting::EXPERT;
+        }
+        if self.random {
+            for a in out.iter_mut() {
+                *a = self.rng.range(-1.0, 1.0) as f32;
+            }
+            return Acting::RANDOM;
+        }
         if self.selection == Selection::Step {
             self.current = self.choose(fraction);
         }
@@ -177,7 +236,7 @@ impl Agent {
     }
 
     /// The deployed policy's deterministic action tanh(mean) (EBE-AC: pi_s; DIAYN: with
-    /// the skill drawn at `begin_episode`).
+    /// the skill drawn at `begin_episode`); never the expert or noise.
     pub fn act_deterministic(&mut self, obs: &Observation, out: &mut [f32]) {
         self.inputs[0].build(
             &obs.state,
@@ -198,10 +257,16 @@ pub struct EpisodeSummary {
     pub success: bool,
     pub failure: bool,
     pub timeout: bool,
-    /// Steps acted by pi_z (EBE-AC's heuristic policy).
+    /// Steps acted by pi_z (EBE-AC's heuristic policy), and by the expert (an expert
+    /// start).
     pub heuristic_steps: u32,
+    pub expert_steps: u32,
     pub weight_version: u64,
     pub epsilon: f64,
+    /// UR3 tasks: the closest the grasp centre came to the object (the least
+    /// -r_reaching, m) and the best r_fingers of the episode; NaN for other tasks.
+    pub closest: f64,
+    pub best_fingers: f64,
 }
 
 /// Plays one episode from reset `seed` with `agent`, handing each transition to `emit`
@@ -217,10 +282,16 @@ pub fn run_episode(
     mut emit: impl FnMut(&Transition, &mut Agent),
 ) -> EpisodeSummary {
     let mut obs = env.reset(seed);
-    agent.begin_episode(fraction, common::seeds::acting_stream(seed));
+    agent.begin_episode(fraction, seed);
+    let spec = env.spec();
+    let timeout_terminal = spec.timeout_terminal;
+    let term = |name: &str| spec.term_names.iter().position(|t| *t == name);
+    let (reaching, fingers) = (term("reaching"), term("fingers"));
     let mut summary = EpisodeSummary {
         weight_version: agent.version(),
         epsilon: agent.epsilon(fraction),
+        closest: reaching.map_or(f64::NAN, |_| f64::INFINITY),
+        best_fingers: fingers.map_or(f64::NAN, |_| f64::NEG_INFINITY),
         ..Default::default()
     };
     let mut action = vec![0.0f32; env.spec().action_dim];
@@ -235,9 +306,10 @@ pub fn run_episode(
         let mut t = Transition {
             reward: s.reward,
             terms: s.terms,
-            terminal: s.outcome.is_terminal(),
-            truncated: s.outcome.is_truncated(),
+            terminal: s.outcome.is_terminal() || (timeout_terminal && s.outcome.is_truncated()),
+            truncated: s.outcome.is_truncated() && !timeout_terminal,
             acting,
+            last: s.outcome.is_done(),
             generation: id.generation,
             actor: id.actor,
             episode: id.episode,
@@ -256,8 +328,16 @@ pub fn run_episode(
         for (acc, v) in summary.terms.iter_mut().zip(s.terms) {
             *acc += v as f64;
         }
-        if acting == Acting::HEURISTIC {
-            summary.heuristic_steps += 1;
+        match acting {
+            Acting::HEURISTIC => summary.heuristic_steps += 1,
+            Acting::EXPERT => summary.expert_steps += 1,
+            _ => {}
+        }
+        if let Some(i) = reaching {
+            summary.closest = summary.closest.min(-s.terms[i] as f64);
+        }
+        if let Some(i) = fingers {
+            summary.best_fingers = summary.best_fingers.max(s.terms[i] as f64);
         }
         obs = s.obs;
         match s.outcome {

@@ -76,14 +76,24 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Write PNGs of a reset state and of an expert episode (side and top views).
+    /// Draw an episode of the scripted expert, or with --checkpoint of a trained policy
+    /// (deterministic, on the task's own rules): an animated GIF with the step number on
+    /// each frame, a PNG strip of every K-th step (side and top views) and, for the
+    /// expert, the reset state.
     Render {
         #[command(flatten)]
         common: Common,
+        /// A learner checkpoint (runs/<id>/checkpoint.safetensors; its config.toml is read
+        /// beside it): draw its deployed policy instead of the expert.
+        #[arg(long)]
+        checkpoint: Option<PathBuf>,
+        /// Which evaluation episode (its reset derives from run.seed, or --seed).
+        #[arg(long, default_value_t = 0)]
+        episode: u64,
         /// Output directory (created if missing).
-        #[arg(long, default_value = "docs/render")]
+        #[arg(long, default_value = "renders")]
         out: PathBuf,
-        /// Draw every K-th step of the episode.
+        /// Draw every K-th step of the episode in the strip.
         #[arg(long, default_value_t = 6)]
         every: u32,
     },
@@ -97,6 +107,83 @@ fn ur3_task(cfg: &Config) -> anyhow::Result<Task> {
         .into()),
         t => Ok(t),
     }
+}
+
+/// Draws one episode of the expert or of a checkpoint's policy into `out` (see
+/// [`Command::Render`]); returns the files written.
+fn render_episode(
+    common: &Common,
+    checkpoint: Option<&std::path::Path>,
+    episode: u64,
+    out: &std::path::Path,
+    every: u32,
+) -> anyhow::Result<Vec<PathBuf>> {
+    let (cfg, mut policy) = match checkpoint {
+        Some(c) => {
+            let (mut cfg, agent) = crate::trained::load(c)?;
+            if let Some(s) = common.seed {
+                cfg.run.seed = s;
+            }
+            (cfg, Some(agent))
+        }
+        None => (common.load()?, None),
+    };
+    let task = ur3_task(&cfg)?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut env = Ur3Env::new(task, cfg.env.task_rules());
+    let seed = common::seeds::eval_seed(cfg.run.seed, episode);
+    let mut obs = env.reset(seed);
+    let mut files = Vec::new();
+    let who = if policy.is_some() { "policy" } else { "expert" };
+    if policy.is_none() {
+        let state_png = out.join(format!("{}-state.png", task.name()));
+        render::snapshot(env.scene()).save_png(&state_png)?;
+        files.push(state_png);
+    }
+    if let Some(agent) = &mut policy {
+        agent.begin_episode(1.0, seed);
+    }
+    let mut expert = expert::Expert::new(task, cfg.env.action_space);
+    let labelled = |env: &Ur3Env, t: u32| {
+        let mut frame = render::snapshot(env.scene());
+        render::label(&mut frame, &format!("step {t}"), 8.0, 8.0, 3.0);
+        frame
+    };
+    let mut strip = vec![(0.0, render::snapshot(env.scene()))];
+    let mut animation = vec![labelled(&env, 0)];
+    let max = cfg.env.task_rules().max_steps;
+    let mut action = vec![0.0f32; env.spec().action_dim];
+    for t in 1..=max {
+        match &mut policy {
+            Some(agent) => agent.act_deterministic(&obs, &mut action),
+            None => {
+                let n = action.len();
+                action.copy_from_slice(&expert.act(&obs)[..n]);
+            }
+        }
+        let step = env.step(&action);
+        obs = step.obs;
+        animation.push(labelled(&env, t));
+        if t % every.max(1) == 0 || step.outcome.is_done() {
+            strip.push((t as f32 / max as f32, render::snapshot(env.scene())));
+        }
+        if step.outcome.is_done() {
+            eprintln!("{who} episode ended after {t} steps: {:?}", step.outcome);
+            break;
+        }
+    }
+    let name = match policy {
+        Some(_) => format!("{}-policy", task.name()),
+        None => format!("{}-episode", task.name()),
+    };
+    let strip_png = out.join(format!("{name}.png"));
+    render::strip(&strip, 3)
+        .context("no frames")?
+        .save_png(&strip_png)?;
+    let gif = out.join(format!("{name}.gif"));
+    render::gif(&animation, 100, &gif)?;
+    files.extend([strip_png, gif]);
+    Ok(files)
 }
 
 /// Runs one parsed command line.
@@ -138,7 +225,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             let cfg = common.load()?;
             let task = ur3_task(&cfg)?;
             let mut env = Ur3Env::new(task, cfg.env.clone());
-            let report = expert::evaluate(&mut env, cfg.run.seed, episodes);
+            let report = expert::evaluate(&mut env, cfg.env.action_space, cfg.run.seed, episodes);
             if json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {
@@ -174,33 +261,16 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 );
             }
         }
-        Command::Render { common, out, every } => {
-            let cfg = common.load()?;
-            let task = ur3_task(&cfg)?;
-            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-            let mut env = Ur3Env::new(task, cfg.env.clone());
-            let mut obs = env.reset(common::seeds::episode_seed(cfg.run.seed, 0, 0));
-            let state_png = out.join(format!("{}-state.png", task.name()));
-            render::snapshot(env.scene()).save_png(&state_png)?;
-            let mut agent = expert::Expert::new(task);
-            let mut frames = vec![(0.0, render::snapshot(env.scene()))];
-            let max = cfg.env.max_steps as f32;
-            for t in 1..=cfg.env.max_steps {
-                let step = env.step(&agent.act(&obs));
-                obs = step.obs;
-                if t % every.max(1) == 0 || step.outcome.is_done() {
-                    frames.push((t as f32 / max, render::snapshot(env.scene())));
-                }
-                if step.outcome.is_done() {
-                    eprintln!("expert episode ended after {t} steps: {:?}", step.outcome);
-                    break;
-                }
+        Command::Render {
+            common,
+            checkpoint,
+            episode,
+            out,
+            every,
+        } => {
+            for f in render_episode(&common, checkpoint.as_deref(), episode, &out, every)? {
+                println!("{}", f.display());
             }
-            let strip_png = out.join(format!("{}-episode.png", task.name()));
-            render::strip(&frames, 3)
-                .context("no frames")?
-                .save_png(&strip_png)?;
-            println!("{}\n{}", state_png.display(), strip_png.display());
         }
     }
     Ok(())

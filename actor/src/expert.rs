@@ -2,19 +2,21 @@
 //! and reaches it by damped-least-squares inverse kinematics on the arm's Jacobian.
 //!
 //! It reads only the observation (state s and heuristic z) and acts only through the
-//! env's 7-dim action (joint velocities scaled to the speed limits, gripper signal), so
-//! it proves that the tasks are solvable under our physics as a policy would face them.
+//! env's action (joint velocities scaled to the speed limits and the gripper signal, or
+//! in the Cartesian mode the grasp centre's velocity, yaw rate and gripper), so it proves
+//! that the tasks are solvable under our physics as a policy would face them.
 //!
 //! Pick-and-Lift: above the cube, down, close, carry the cube to the target.
 //! Pick-and-Drag: grasp the stick in its middle, lift it, lay it radially on the table
 //! beside the cube (which is beyond the gripper's reach), and sweep it round the base
 //! axis so that the stick's side pushes the cube onto the target.
 
-use crate::env::kinematics::{self as kin, JOINTS};
+use crate::env::kinematics::{self as kin, down_at, gripper_yaw, JOINTS};
 use crate::env::ur3::{state, CUBE_SIZE, STICK_HALF};
-use crate::env::Observation;
+use crate::env::{cartesian, Observation};
+use common::config::ActionSpace;
 use common::Task;
-use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{UnitQuaternion, Vector3};
 use std::f64::consts::{FRAC_PI_2, PI};
 
 /// Position gain, 1/s: the share of the position error removed per second.
@@ -57,6 +59,7 @@ enum Phase {
 #[derive(Clone, Debug)]
 pub struct Expert {
     task: Task,
+    action_space: ActionSpace,
     phase: Phase,
     steps_in_phase: u32,
     /// Pick-and-Drag: the sweep's side (+1 counter-clockwise) and current azimuth.
@@ -93,18 +96,6 @@ impl View<'_> {
     }
 }
 
-/// The grasp-centre orientation pointing down with the finger axis (y6) at `yaw`.
-fn down_at(yaw: f64) -> UnitQuaternion<f64> {
-    // yaw 0: y6 = +x, z6 = -z, x6 = y6 x z6 = +y.
-    let r0 = Rotation3::from_matrix_unchecked(Matrix3::new(
-        0.0, 1.0, 0.0, //
-        1.0, 0.0, 0.0, //
-        0.0, 0.0, -1.0,
-    ));
-    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
-        * UnitQuaternion::from_rotation_matrix(&r0)
-}
-
 /// Wraps into [-pi, pi).
 fn wrap(a: f64) -> f64 {
     (a + PI).rem_euclid(2.0 * PI) - PI
@@ -117,9 +108,11 @@ fn nearest(base: f64, period: f64, current: f64) -> f64 {
 }
 
 impl Expert {
-    pub fn new(task: Task) -> Self {
+    /// The expert for `task`, acting in `action_space`.
+    pub fn new(task: Task, action_space: ActionSpace) -> Self {
         Self {
             task,
+            action_space,
             phase: Phase::Approach,
             steps_in_phase: 0,
             side: 1.0,
@@ -131,7 +124,7 @@ impl Expert {
 
     /// Forgets the last episode.
     pub fn reset(&mut self) {
-        *self = Self::new(self.task);
+        *self = Self::new(self.task, self.action_space);
     }
 
     fn enter(&mut self, phase: Phase) {
@@ -139,7 +132,8 @@ impl Expert {
         self.steps_in_phase = 0;
     }
 
-    /// The action for this observation.
+    /// The action for this observation (its first `action_dim` values: 7 for joint
+    /// velocities, 5 in the Cartesian mode).
     pub fn act(&mut self, obs: &Observation) -> [f32; 7] {
         self.steps_in_phase += 1;
         match self.task {
@@ -153,7 +147,7 @@ impl Expert {
         let q = v.q();
         let tcp = kin::tcp_pose(&q);
         let cube = v.vec(state::CUBE);
-        let target = v.vec(state::target(obs.state.len()));
+        let target = v.vec(state::target(self.task));
         let current_yaw = gripper_yaw(&tcp.rotation);
         let grasped = obs.z[2] > 0.5;
         let yaw = nearest(v.yaw(state::CUBE), FRAC_PI_2, current_yaw);
@@ -166,26 +160,26 @@ impl Expert {
                 {
                     self.enter(Phase::Descend);
                 }
-                drive(&q, &hover, yaw, false)
+                self.drive(&q, &hover, yaw, false)
             }
             Phase::Descend => {
                 if (tcp.translation.vector - grasp_point).norm() < 0.006 {
                     self.grasp = grasp_point;
                     self.enter(Phase::Close);
                 }
-                drive(&q, &grasp_point, yaw, false)
+                self.drive(&q, &grasp_point, yaw, false)
             }
             Phase::Close => {
                 if grasped && self.steps_in_phase >= CLOSE_STEPS {
                     self.enter(Phase::Carry);
                 }
-                drive(&q, &self.grasp, current_yaw, true)
+                self.drive(&q, &self.grasp, current_yaw, true)
             }
             _ => {
                 // Put the cube's centre (not the grasp centre) on the target.
                 let offset = cube - tcp.translation.vector;
                 let goal = target - offset;
-                drive(&q, &goal, current_yaw, true)
+                self.drive(&q, &goal, current_yaw, true)
             }
         }
     }
@@ -197,7 +191,7 @@ impl Expert {
         let p = tcp.translation.vector;
         let cube = v.vec(state::CUBE);
         let stick = v.vec(state::STICK);
-        let target = v.vec(state::target(obs.state.len()));
+        let target = v.vec(state::target(self.task));
         let current_yaw = gripper_yaw(&tcp.rotation);
         let grasped = obs.z[4] > 0.5;
         let stick_yaw = nearest(v.yaw(state::STICK) + FRAC_PI_2, PI, current_yaw);
@@ -218,14 +212,14 @@ impl Expert {
                 if (p - hover).norm() < 0.015 && (current_yaw - stick_yaw).abs() < 0.1 {
                     self.enter(Phase::Descend);
                 }
-                drive(&q, &hover, stick_yaw, false)
+                self.drive(&q, &hover, stick_yaw, false)
             }
             Phase::Descend => {
                 if (p - grasp_point).norm() < 0.006 {
                     self.grasp = grasp_point;
                     self.enter(Phase::Close);
                 }
-                drive(&q, &grasp_point, stick_yaw, false)
+                self.drive(&q, &grasp_point, stick_yaw, false)
             }
             Phase::Close => {
                 if grasped && self.steps_in_phase >= CLOSE_STEPS {
@@ -236,28 +230,28 @@ impl Expert {
                     self.sweep_end = target_phi - self.side * reach;
                     self.enter(Phase::Lift);
                 }
-                drive(&q, &self.grasp, current_yaw, true)
+                self.drive(&q, &self.grasp, current_yaw, true)
             }
             Phase::Lift => {
                 let up = Vector3::new(self.grasp.x, self.grasp.y, HOVER);
                 if (p - up).norm() < 0.02 {
                     self.enter(Phase::Transfer);
                 }
-                drive(&q, &up, current_yaw, true)
+                self.drive(&q, &up, current_yaw, true)
             }
             Phase::Transfer => {
                 let (goal, yaw) = stick_goal(self.sweep_phi, HOVER);
                 if (p - goal).norm() < 0.015 && (current_yaw - yaw).abs() < 0.08 {
                     self.enter(Phase::Lower);
                 }
-                drive(&q, &goal, yaw, true)
+                self.drive(&q, &goal, yaw, true)
             }
             Phase::Lower => {
                 let (goal, yaw) = stick_goal(self.sweep_phi, stick_z);
                 if (p - goal).norm() < 0.008 {
                     self.enter(Phase::Sweep);
                 }
-                drive(&q, &goal, yaw, true)
+                self.drive(&q, &goal, yaw, true)
             }
             _ => {
                 if self.side * wrap(self.sweep_end - self.sweep_phi) > 0.0 {
@@ -265,38 +259,42 @@ impl Expert {
                         self.side * SWEEP_RATE.min(wrap(self.sweep_end - self.sweep_phi).abs());
                 }
                 let (goal, yaw) = stick_goal(self.sweep_phi, stick_z);
-                drive(&q, &goal, yaw, true)
+                self.drive(&q, &goal, yaw, true)
             }
         }
     }
 }
 
-/// The yaw of the finger axis y6 in the world's xy-plane.
-fn gripper_yaw(r: &UnitQuaternion<f64>) -> f64 {
-    let y6 = r * Vector3::y();
-    y6.y.atan2(y6.x)
-}
-
-/// The action that moves the grasp centre towards `goal` with the fingers at `yaw`,
-/// pointing down: a proportional twist, capped, mapped to joint velocities by DLS.
-fn drive(q: &[f64; 6], goal: &Vector3<f64>, yaw: f64, close: bool) -> [f32; 7] {
-    let tcp = kin::tcp_pose(q);
-    let mut v = (goal - tcp.translation.vector) * KP;
-    if v.norm() > V_MAX {
-        v *= V_MAX / v.norm();
+impl Expert {
+    /// The action that moves the grasp centre towards `goal` with the fingers at `yaw`,
+    /// pointing down: a proportional twist, capped; mapped to joint velocities by DLS, or
+    /// given as the Cartesian action (whose controller keeps the gripper down itself).
+    fn drive(&self, q: &[f64; 6], goal: &Vector3<f64>, yaw: f64, close: bool) -> [f32; 7] {
+        let tcp = kin::tcp_pose(q);
+        let mut v = (goal - tcp.translation.vector) * KP;
+        if v.norm() > V_MAX {
+            v *= V_MAX / v.norm();
+        }
+        let mut w = (down_at(yaw) * tcp.rotation.inverse()).scaled_axis() * KR;
+        if w.norm() > W_MAX {
+            w *= W_MAX / w.norm();
+        }
+        let mut action = [0.0f32; 7];
+        match self.action_space {
+            ActionSpace::JointVelocity => {
+                let dq = kin::joint_velocities(q, v, w, DLS_LAMBDA, 1.0);
+                for i in 0..6 {
+                    action[i] = (dq[i] / JOINTS[i].max_speed) as f32;
+                }
+                action[6] = if close { 1.0 } else { -1.0 };
+            }
+            ActionSpace::Cartesian => {
+                let a = cartesian::action(v, w.z, close);
+                action[..a.len()].copy_from_slice(&a);
+            }
+        }
+        action
     }
-    let mut w = (down_at(yaw) * tcp.rotation.inverse()).scaled_axis() * KR;
-    if w.norm() > W_MAX {
-        w *= W_MAX / w.norm();
-    }
-    let twist = Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z);
-    let dq = kin::dls_velocities(q, &twist, DLS_LAMBDA);
-    let mut action = [0.0f32; 7];
-    for i in 0..6 {
-        action[i] = (dq[i] / JOINTS[i].max_speed).clamp(-1.0, 1.0) as f32;
-    }
-    action[6] = if close { 1.0 } else { -1.0 };
-    action
 }
 
 /// Summary of expert episodes, as `actor expert --json` prints it.
@@ -316,9 +314,14 @@ pub struct ExpertReport {
 }
 
 /// Runs `episodes` expert episodes from the seeds derived from `seed`.
-pub fn evaluate(env: &mut dyn crate::env::Env, seed: u64, episodes: u32) -> ExpertReport {
+pub fn evaluate(
+    env: &mut dyn crate::env::Env,
+    action_space: ActionSpace,
+    seed: u64,
+    episodes: u32,
+) -> ExpertReport {
     let spec = env.spec().clone();
-    let mut expert = Expert::new(spec.task);
+    let mut expert = Expert::new(spec.task, action_space);
     let (mut successes, mut failures, mut timeouts) = (0u32, 0u32, 0u32);
     let (mut ret, mut len) = (0.0f64, 0.0f64);
     let mut terms = vec![0.0f64; spec.term_names.len()];
@@ -328,7 +331,7 @@ pub fn evaluate(env: &mut dyn crate::env::Env, seed: u64, episodes: u32) -> Expe
         let mut obs = env.reset(episode_seed);
         expert.reset();
         loop {
-            let step = env.step(&expert.act(&obs));
+            let step = env.step(&expert.act(&obs)[..spec.action_dim]);
             ret += step.reward as f64;
             for (k, t) in terms.iter_mut().enumerate() {
                 *t += step.terms[k] as f64;

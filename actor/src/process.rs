@@ -39,8 +39,11 @@ impl From<&EpisodeMsg> for EpisodeSummary {
             failure: m.failure,
             timeout: m.timeout,
             heuristic_steps: m.heuristic_steps,
+            expert_steps: m.expert_steps,
             weight_version: m.weight_version,
             epsilon: m.epsilon,
+            closest: m.closest,
+            best_fingers: m.best_fingers,
         }
     }
 }
@@ -58,6 +61,7 @@ pub fn layouts(cfg: &Config, spec: &env::EnvSpec) -> Vec<PolicyLayout> {
             input: i.size(spec.state_dim, spec.z_dim, skill),
             hidden: cfg.network.actor_hidden.clone(),
             action: spec.action_dim,
+            normalized: cfg.algo.normalize_observations,
         })
         .collect()
 }
@@ -220,6 +224,7 @@ pub fn run(cfg: &Config, actor: u32, generation: u8) -> anyhow::Result<ActorCoun
         if let Some(e) = mid_episode_error {
             return Err(e);
         }
+        crate::episode_data::prepare(cfg, &mut episode_buf, seed);
         // The episode goes out when it ends (in slices), so a crash never leaves a
         // half-finished episode in replay; transitions count once delivered.
         for chunk in episode_buf.chunks(SLICE) {
@@ -239,14 +244,17 @@ pub fn run(cfg: &Config, actor: u32, generation: u8) -> anyhow::Result<ActorCoun
             episode: episode as u32,
             length: summary.length,
             heuristic_steps: summary.heuristic_steps,
+            expert_steps: summary.expert_steps,
             success: summary.success,
             failure: summary.failure,
             timeout: summary.timeout,
-            _pad: [0; 1],
+            _pad: [0; 5],
             weight_version: summary.weight_version,
             reward: summary.reward,
             terms: summary.terms,
             epsilon: summary.epsilon,
+            closest: summary.closest,
+            best_fingers: summary.best_fingers,
         };
         if ipc::publish_copy(&episodes, msg, 1, deadline, &stop)? == ipc::Sent::Stopped {
             return Ok(c);

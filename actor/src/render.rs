@@ -254,3 +254,79 @@ pub fn strip(frames: &[(f32, Pixmap)], columns: usize) -> Option<Pixmap> {
     }
     Some(out)
 }
+
+/// 3x5 glyphs (one row per entry, bit 2 = left column) for the frame labels.
+fn glyph(c: char) -> Option<[u8; 5]> {
+    Some(match c {
+        '0' => [7, 5, 5, 5, 7],
+        '1' => [2, 6, 2, 2, 7],
+        '2' => [7, 1, 7, 4, 7],
+        '3' => [7, 1, 7, 1, 7],
+        '4' => [5, 5, 7, 1, 1],
+        '5' => [7, 4, 7, 1, 7],
+        '6' => [7, 4, 7, 5, 7],
+        '7' => [7, 1, 1, 1, 1],
+        '8' => [7, 5, 7, 5, 7],
+        '9' => [7, 5, 7, 1, 7],
+        's' => [3, 4, 2, 1, 6],
+        't' => [2, 7, 2, 2, 3],
+        'e' => [7, 4, 6, 4, 7],
+        'p' => [6, 5, 6, 4, 4],
+        _ => return None,
+    })
+}
+
+/// Writes `text` (digits and the letters of "step") at (x, y) in blocks of `scale` pixels,
+/// on a white box so it reads on any background.
+pub fn label(pm: &mut Pixmap, text: &str, x: f32, y: f32, scale: f32) {
+    let mut ink = Paint::default();
+    ink.set_color_rgba8(20, 20, 30, 255);
+    let mut back = Paint::default();
+    back.set_color_rgba8(255, 255, 255, 220);
+    let width = text.chars().count() as f32 * 4.0 * scale + scale;
+    if let Some(r) = Rect::from_xywh(x - scale, y - scale, width, 7.0 * scale) {
+        pm.fill_rect(r, &back, Transform::identity(), None);
+    }
+    for (i, c) in text.chars().enumerate() {
+        let Some(rows) = glyph(c) else { continue };
+        let x0 = x + i as f32 * 4.0 * scale;
+        for (row, bits) in rows.iter().enumerate() {
+            for col in 0..3 {
+                if bits & (4 >> col) != 0 {
+                    let r = Rect::from_xywh(
+                        x0 + col as f32 * scale,
+                        y + row as f32 * scale,
+                        scale,
+                        scale,
+                    );
+                    if let Some(r) = r {
+                        pm.fill_rect(r, &ink, Transform::identity(), None);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Writes `frames` as an animated GIF looping forever, `delay_ms` per frame (the last
+/// one held for a second).
+pub fn gif(frames: &[Pixmap], delay_ms: u16, path: &std::path::Path) -> anyhow::Result<()> {
+    use anyhow::Context;
+    let first = frames.first().context("no frames")?;
+    let (w, h) = (first.width() as u16, first.height() as u16);
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut enc = ::gif::Encoder::new(std::io::BufWriter::new(file), w, h, &[])?;
+    enc.set_repeat(::gif::Repeat::Infinite)?;
+    for (i, f) in frames.iter().enumerate() {
+        let mut rgba = f.data().to_vec();
+        let mut frame = ::gif::Frame::from_rgba_speed(w, h, &mut rgba, 10);
+        frame.delay = if i + 1 == frames.len() {
+            100
+        } else {
+            delay_ms / 10
+        };
+        enc.write_frame(&frame)?;
+    }
+    Ok(())
+}

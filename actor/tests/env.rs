@@ -5,7 +5,7 @@ use actor::env::kinematics::{self as kin, JOINTS};
 use actor::env::ur3::{ranges, state, Layout, Ur3Env, CUBE_SIZE, STICK_HALF};
 use actor::env::{Env, Outcome};
 use actor::expert::{self, Expert};
-use common::config::EnvConfig;
+use common::config::{ActionSpace, EnvConfig};
 use common::{Rng, Task};
 
 const TASKS: [Task; 2] = [Task::PickAndLift, Task::PickAndDrag];
@@ -59,7 +59,7 @@ fn state_dimensions_and_layout() {
         if let Some((stick, _)) = l.stick {
             assert!(close(vec3(s, state::STICK), stick, 1e-3));
         }
-        let t = state::target(dim);
+        let t = state::target(task);
         assert!(close(vec3(s, t), l.target, 1e-6));
         assert_eq!(
             &s[t + 3..t + 13],
@@ -224,7 +224,7 @@ fn a_grasp_holds_the_cube() {
     let mut l = Layout::sample(Task::PickAndLift, &mut Rng::new(8));
     l.target = [0.3, 0.3, 0.5]; // out of reach: the expert lifts and keeps carrying
     let mut obs = e.reset_to(l);
-    let mut ex = Expert::new(Task::PickAndLift);
+    let mut ex = Expert::new(Task::PickAndLift, ActionSpace::JointVelocity);
     let mut lifted_at = None;
     for t in 0..100 {
         let step = e.step(&ex.act(&obs));
@@ -254,8 +254,13 @@ fn a_grasp_holds_the_cube() {
 }
 
 fn expert_rate(task: Task) -> (f64, expert::ExpertReport) {
-    let mut e = env(task);
-    let report = expert::evaluate(&mut e, 1, 50);
+    expert_rate_in(task, EnvConfig::default())
+}
+
+fn expert_rate_in(task: Task, cfg: EnvConfig) -> (f64, expert::ExpertReport) {
+    let space = cfg.action_space;
+    let mut e = Ur3Env::new(task, cfg);
+    let report = expert::evaluate(&mut e, space, 1, 50);
     eprintln!("expert {}: {:?}", task.name(), report);
     (report.success_rate, report)
 }
@@ -322,4 +327,127 @@ fn episodes_end_by_the_rules() {
         Some(Outcome::Failure(actor::env::Failure::CubePushed)),
         "pushing the cube ends the episode"
     );
+}
+
+fn cartesian() -> EnvConfig {
+    EnvConfig {
+        action_space: ActionSpace::Cartesian,
+        ..EnvConfig::default()
+    }
+}
+
+#[test]
+fn expert_solves_both_tasks_with_cartesian_actions() {
+    for (task, min) in [(Task::PickAndLift, 0.9), (Task::PickAndDrag, 0.7)] {
+        let (rate, r) = expert_rate_in(task, cartesian());
+        assert!(rate >= min, "{task:?} success rate {rate}: {r:?}");
+    }
+}
+
+#[test]
+fn cartesian_actions_move_the_grasp_centre_and_keep_it_down() {
+    let mut e = Ur3Env::new(Task::PickAndLift, cartesian());
+    assert_eq!(e.spec().action_dim, 5);
+    let obs = e.reset(3);
+    let start = vec3(&obs.state, state::EE_POS);
+    let mut obs = obs;
+    // +x at half speed for 10 steps (0.25 m/s * 0.5 s), then down into the floor.
+    for _ in 0..10 {
+        obs = e.step(&[0.5, 0.0, 0.0, 0.0, -1.0]).obs;
+    }
+    let moved = vec3(&obs.state, state::EE_POS);
+    assert!(
+        (moved[0] - start[0] - 0.125).abs() < 0.02 && (moved[1] - start[1]).abs() < 0.01,
+        "{start:?} -> {moved:?}"
+    );
+    for _ in 0..40 {
+        obs = e.step(&[0.0, 0.0, -1.0, 0.0, -1.0]).obs;
+    }
+    let low = actor::env::cartesian::workspace(Task::PickAndLift).0;
+    let p = vec3(&obs.state, state::EE_POS);
+    assert!(p[2] > low[2] - 0.005, "stopped at the floor: {p:?}");
+    assert!(
+        obs.z[4] > 0.99,
+        "the gripper still points down: {}",
+        obs.z[4]
+    );
+}
+
+#[test]
+fn the_time_feature_counts_down_and_ends_without_bootstrap() {
+    let cfg = EnvConfig {
+        time_feature: true,
+        ..EnvConfig::default()
+    };
+    for task in TASKS {
+        let mut e = Ur3Env::new(task, cfg.clone());
+        let dim = state::paper_dim(task) + 1;
+        assert_eq!(e.spec().state_dim, dim);
+        assert!(e.spec().timeout_terminal);
+        let obs = e.reset(4);
+        assert_eq!(obs.state[dim - 1], 1.0);
+        let s = e.step(&[0.0; 7]);
+        assert!((s.obs.state[dim - 1] - 0.99).abs() < 1e-6);
+    }
+    assert!(
+        !env(Task::PickAndLift).spec().timeout_terminal,
+        "the paper bootstraps"
+    );
+}
+
+#[test]
+fn relabelling_with_the_true_target_changes_nothing_and_with_the_cube_succeeds() {
+    use actor::acting::{run_episode, Agent};
+    use actor::env::ur3::relabel;
+    use common::transition::EpisodeId;
+    for task in TASKS {
+        let mut cfg = common::Config::default();
+        cfg.run.task = task;
+        cfg.env = EnvConfig {
+            action_space: ActionSpace::Cartesian,
+            time_feature: true,
+            reward_offset: 2.5,
+            success_scale: 5.0,
+            ..EnvConfig::default()
+        };
+        let mut env = Ur3Env::new(task, cfg.env.clone());
+        let spec = env.spec().clone();
+        let mut expert = Agent::demonstrator(&cfg, &spec);
+        let (mut steps, mut successes) = (0, 0);
+        for e in 0..6u64 {
+            let mut episode = Vec::new();
+            let id = EpisodeId::default();
+            run_episode(&mut env, &mut expert, 100 + e, 0.0, false, id, |t, _| {
+                episode.push(*t)
+            });
+            let at = state::target(task);
+            for t in &episode {
+                let target =
+                    rapier3d::prelude::Vector::new(t.state[at], t.state[at + 1], t.state[at + 2]);
+                let mut same = relabel(task, &cfg.env, t, target);
+                assert!(same.relabelled);
+                same.relabelled = false;
+                same.last = t.last;
+                assert_eq!(&same, t, "{task:?} step {}", t.step);
+                let c = &t.next_state[state::CUBE..];
+                let cube = rapier3d::prelude::Vector::new(c[0], c[1], c[2]);
+                let won = relabel(task, &cfg.env, t, cube);
+                let bonus = won.terms[actor::env::ur3::success_term(task)];
+                assert!(won.terminal && bonus == 100.0 - (t.step + 1) as f32);
+                // The moving term becomes 0 and r_success is paid 5 times.
+                let succ = actor::env::ur3::success_term(task);
+                let moving = succ - 1;
+                let want = t.reward - t.terms[moving] + 5.0 * (bonus - t.terms[succ]);
+                assert!((won.reward - want).abs() < 1e-3, "{} vs {want}", won.reward);
+                steps += 1;
+            }
+            successes += episode
+                .last()
+                .is_some_and(|t| t.terminal && t.reward > 50.0) as u32;
+        }
+        assert!(
+            steps > 100 && successes >= 5,
+            "{task:?}: {steps} steps, {successes} successes"
+        );
+    }
 }

@@ -41,6 +41,7 @@ pub struct Config {
     pub replay: ReplayConfig,
     pub ebe: EbeConfig,
     pub diayn: DiaynConfig,
+    pub curriculum: CurriculumConfig,
     pub train: TrainConfig,
     pub runtime: RuntimeConfig,
 }
@@ -86,6 +87,57 @@ pub struct EnvConfig {
     /// them costs (Pick-and-Lift: ~1.6 per step, ~165) takes that away (README, "Failure
     /// penalty": 100 only delays the collapse, 200 holds).
     pub failure_penalty: f32,
+    /// Added to the reward of every step (R, not in the paper: 0); the reward terms in
+    /// `episodes.csv` stay the paper's. A negative offset makes every step cost, so that
+    /// ending the episode by success is worth more than holding the cube (docs/learnable.md).
+    pub reward_offset: f32,
+    /// r_success (T_max - step) is paid this many times over (R, not in the paper: 1). With
+    /// a positive `reward_offset`, a scale above the largest step reward makes success
+    /// worth more than any continuation (docs/learnable.md).
+    pub success_scale: f32,
+    /// Pick-and-Lift: moving the cube without grasping it ends the episode as a failure
+    /// (the paper: true). Evaluation always applies the task's own rules.
+    pub push_terminates: bool,
+    /// What an action means (R): the paper's joint velocities, or a Cartesian velocity
+    /// of the grasp centre (see [`ActionSpace`]).
+    pub action_space: ActionSpace,
+    /// Joint speeds are capped at this fraction of the UR3's speed limits (R: 1, the
+    /// paper's scaling of the joint velocity actions).
+    pub action_scale: f32,
+    /// Append the remaining time (1 at reset, 0 at the time limit) to the state, and treat
+    /// the time-out as terminal (R, not in the paper: false). With time observed the
+    /// episode is a finite-horizon problem and a time-out has no future to bootstrap.
+    pub time_feature: bool,
+}
+
+impl EnvConfig {
+    /// This config with the task's own episode rules and the paper's reward, as every
+    /// evaluation uses them: the time limit of 100 steps, the pushing rule, no offset and
+    /// no penalty. The simulation, the action space and the observation stay.
+    pub fn task_rules(&self) -> EnvConfig {
+        let paper = EnvConfig::default();
+        EnvConfig {
+            max_steps: paper.max_steps,
+            push_terminates: paper.push_terminates,
+            reward_offset: paper.reward_offset,
+            success_scale: paper.success_scale,
+            failure_penalty: paper.failure_penalty,
+            ..self.clone()
+        }
+    }
+}
+
+/// The meaning of the actions of the UR3 tasks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionSpace {
+    /// The paper (C.1.2): 6 joint velocities scaled to the speed limits and the gripper
+    /// signal (7 values).
+    JointVelocity,
+    /// The grasp centre's velocity (3), its yaw rate (1) and the gripper signal (5
+    /// values), turned into joint velocities by damped-least-squares inverse kinematics
+    /// that also keeps the gripper pointing down, as the OpenAI Fetch tasks act (R).
+    Cartesian,
 }
 
 impl Default for EnvConfig {
@@ -97,6 +149,12 @@ impl Default for EnvConfig {
             solver_iterations: 4,
             finger_force: 5.0,
             failure_penalty: 0.0,
+            reward_offset: 0.0,
+            success_scale: 1.0,
+            push_terminates: true,
+            action_space: ActionSpace::JointVelocity,
+            action_scale: 1.0,
+            time_feature: false,
         }
     }
 }
@@ -164,6 +222,16 @@ pub struct AlgoConfig {
     pub target_entropy: Option<f64>,
     /// Initial log-temperature (0: temperature 1, as CleanRL and SB3).
     pub init_log_temperature: f64,
+    /// Episodes that start within the first this many env steps act uniformly at random
+    /// (R: 0; SB3's `learning_starts` warm-up).
+    pub random_steps: u64,
+    /// n-step returns (R: 1, the paper's one-step targets): each stored transition sums the
+    /// next up to n rewards and bootstraps from the state after them (none past a terminal).
+    pub n_step: u32,
+    /// Standardize the states and heuristics the networks see with running means and
+    /// variances that the learner keeps (from its batches) and sends with the policy
+    /// weights (R: false).
+    pub normalize_observations: bool,
 }
 
 impl Default for AlgoConfig {
@@ -178,6 +246,9 @@ impl Default for AlgoConfig {
             min_replay: 256,
             target_entropy: None,
             init_log_temperature: 0.0,
+            random_steps: 0,
+            normalize_observations: false,
+            n_step: 1,
         }
     }
 }
@@ -206,38 +277,50 @@ impl Default for NetworkConfig {
 pub struct ReplayConfig {
     /// FIFO capacity in transitions (paper: 1000).
     pub capacity: usize,
+    /// Episodes of the scripted expert kept for training beside replay (R: 0), and the
+    /// share of every batch drawn from them (RLPD's symmetric sampling is 0.5).
+    pub demo_episodes: u32,
+    pub demo_share: f64,
+    /// Hindsight experience replay (R: 0): this many copies of every step go into replay
+    /// with the target relabelled to where the cube got later in the episode.
+    pub her_copies: u32,
 }
 
 impl Default for ReplayConfig {
     fn default() -> Self {
-        Self { capacity: 1000 }
+        Self {
+            capacity: 1000,
+            demo_episodes: 0,
+            demo_share: 0.0,
+            her_copies: 0,
+        }
     }
 }
 
-/// EBE-AC's probability of acting with pi_z: one value, or a list spread evenly over
-/// training ("multiple epsilon", appendix D.5).
+/// A value over training: one number, or a list of stages spread evenly over the training
+/// steps (EBE-AC's "multiple epsilon", appendix D.5; the expert-start share).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
-pub enum Epsilon {
+pub enum Schedule {
     Constant(f64),
-    Schedule(Vec<f64>),
+    Stages(Vec<f64>),
 }
 
-impl Epsilon {
+impl Schedule {
     /// The value in force after `fraction` (0..1) of the training steps.
     pub fn at(&self, fraction: f64) -> f64 {
         match self {
-            Epsilon::Constant(e) => *e,
-            Epsilon::Schedule(v) => {
+            Schedule::Constant(e) => *e,
+            Schedule::Stages(v) => {
                 let i = (fraction.clamp(0.0, 1.0) * v.len() as f64) as usize;
                 v[i.min(v.len() - 1)]
             }
         }
     }
-    fn values(&self) -> Vec<f64> {
+    pub fn values(&self) -> Vec<f64> {
         match self {
-            Epsilon::Constant(e) => vec![*e],
-            Epsilon::Schedule(v) => v.clone(),
+            Schedule::Constant(e) => vec![*e],
+            Schedule::Stages(v) => v.clone(),
         }
     }
 }
@@ -300,7 +383,7 @@ impl From<TemperatureSetting> for NumberOrWord {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EbeConfig {
-    pub epsilon: Epsilon,
+    pub epsilon: Schedule,
     pub selection: Selection,
     /// beta, the weight of the information bonus.
     pub mi_weight: f64,
@@ -312,7 +395,7 @@ pub struct EbeConfig {
 impl Default for EbeConfig {
     fn default() -> Self {
         Self {
-            epsilon: Epsilon::Constant(0.1),
+            epsilon: Schedule::Constant(0.1),
             selection: Selection::Episode,
             mi_weight: 1.0,
             mi_estimator: MiEstimator::Mixture,
@@ -341,6 +424,29 @@ impl Default for DiaynConfig {
             reward_scale: 0.1,
             log_std_min: -5.0,
             log_std_max: 2.0,
+        }
+    }
+}
+
+/// Help for exploration beyond the paper (R; all off by default). Acts on training
+/// episodes only: evaluation always starts from the task's own reset.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CurriculumConfig {
+    /// The share of training episodes whose first steps are acted by the scripted expert
+    /// (a reset curriculum from the states of expert episodes, as Jump-Start RL): one
+    /// number or stages spread over training.
+    pub expert_start_share: Schedule,
+    /// Such an episode hands over to the policy after a number of expert steps drawn
+    /// uniformly from 1..=this.
+    pub expert_start_max_steps: u32,
+}
+
+impl Default for CurriculumConfig {
+    fn default() -> Self {
+        Self {
+            expert_start_share: Schedule::Constant(0.0),
+            expert_start_max_steps: 30,
         }
     }
 }
@@ -534,6 +640,21 @@ impl Config {
             "env.failure_penalty",
             "a number >= 0 (the reward subtracted on a failure step)",
         )?;
+        check(
+            e.reward_offset.is_finite(),
+            "env.reward_offset",
+            "a finite number",
+        )?;
+        check(
+            e.success_scale >= 0.0 && e.success_scale.is_finite(),
+            "env.success_scale",
+            "a number >= 0",
+        )?;
+        check(
+            e.action_scale > 0.0 && e.action_scale <= 1.0,
+            "env.action_scale",
+            "a fraction of the joint speed limits in (0, 1]",
+        )?;
         let a = &self.algo;
         check(
             (0.0..1.0).contains(&a.gamma),
@@ -551,6 +672,16 @@ impl Config {
             "a positive number",
         )?;
         check(a.batch_size >= 1, "algo.batch_size", "an integer >= 1")?;
+        check(
+            (1..=100).contains(&a.n_step),
+            "algo.n_step",
+            "an integer in 1..=100",
+        )?;
+        check(
+            a.target_entropy.is_none_or(f64::is_finite),
+            "algo.target_entropy",
+            "a finite number",
+        )?;
         check(
             a.batch_size <= self.replay.capacity,
             "algo.batch_size",
@@ -609,6 +740,43 @@ impl Config {
                 "\"auto\" or a number >= 0",
             )?;
         }
+        let r = &self.replay;
+        check(
+            (0.0..1.0).contains(&r.demo_share),
+            "replay.demo_share",
+            "a share of the batch in [0, 1)",
+        )?;
+        check(
+            (r.demo_share == 0.0) == (r.demo_episodes == 0),
+            "replay.demo_episodes",
+            "an integer >= 1 when replay.demo_share > 0, and 0 without it",
+        )?;
+        check(
+            r.demo_episodes == 0 || self.run.task != Task::Pendulum,
+            "replay.demo_episodes",
+            "0 for pendulum (the scripted expert knows the UR3 tasks only)",
+        )?;
+        check(
+            r.her_copies <= 16 && (r.her_copies == 0 || self.run.task != Task::Pendulum),
+            "replay.her_copies",
+            "an integer in 0..=16, and 0 for pendulum (it has no target)",
+        )?;
+        let share = self.curriculum.expert_start_share.values();
+        check(
+            !share.is_empty() && share.iter().all(|s| (0.0..=1.0).contains(s)),
+            "curriculum.expert_start_share",
+            "a number in [0, 1] or a non-empty list of them",
+        )?;
+        check(
+            share.iter().all(|&s| s == 0.0) || self.run.task != Task::Pendulum,
+            "curriculum.expert_start_share",
+            "0 for pendulum (the scripted expert knows the UR3 tasks only)",
+        )?;
+        check(
+            self.curriculum.expert_start_max_steps >= 1,
+            "curriculum.expert_start_max_steps",
+            "an integer >= 1",
+        )?;
         let d = &self.diayn;
         check(
             (1..=crate::transition::SKILL_DIM).contains(&d.skill_dim),
@@ -695,16 +863,57 @@ impl Config {
     }
 }
 
+/// Reads `file`; a top-level `base = "other.toml"` (relative to the file) is read first
+/// and `file`'s own values override it, section by section (bases may have bases).
 fn read_table(file: &Path) -> Result<toml::Table, ConfigError> {
+    read_with_bases(file, 0)
+}
+
+fn read_with_bases(file: &Path, depth: usize) -> Result<toml::Table, ConfigError> {
     let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Read {
         file: file.to_path_buf(),
         source,
     })?;
-    text.parse::<toml::Table>()
+    let mut table = text
+        .parse::<toml::Table>()
         .map_err(|e| ConfigError::Syntax {
             file: file.to_path_buf(),
             message: e.to_string(),
-        })
+        })?;
+    let Some(base) = table.remove("base") else {
+        return Ok(table);
+    };
+    let invalid = |message: String| ConfigError::Invalid {
+        origin: file.display().to_string(),
+        key: "base".into(),
+        message,
+    };
+    let toml::Value::String(name) = base else {
+        return Err(invalid(
+            "expected the path of a config file to start from".into(),
+        ));
+    };
+    if depth >= 8 {
+        return Err(invalid(
+            "more than 8 levels of base files (a cycle?)".into(),
+        ));
+    }
+    let path = file.parent().unwrap_or(Path::new(".")).join(name);
+    let mut merged = read_with_bases(&path, depth + 1)?;
+    merge(&mut merged, table);
+    Ok(merged)
+}
+
+/// Overrides `into` with `from`: tables merge key by key, other values replace.
+fn merge(into: &mut toml::Table, from: toml::Table) {
+    for (k, v) in from {
+        match (into.get_mut(&k), v) {
+            (Some(toml::Value::Table(a)), toml::Value::Table(b)) => merge(a, b),
+            (_, v) => {
+                into.insert(k, v);
+            }
+        }
+    }
 }
 
 /// Applies one `a.b=value` override; returns the dotted key.
@@ -851,6 +1060,28 @@ mod tests {
             msg.contains("run.task") && msg.contains("pick-and-lift"),
             "{msg}"
         );
+    }
+
+    #[test]
+    fn a_base_file_is_read_first_and_overridden() {
+        let base = write("[env]\nsubsteps = 8\nmax_steps = 50\n[replay]\ncapacity = 5000\n");
+        let name = base.0.file_name().unwrap().to_str().unwrap().to_string();
+        let f = write(&format!("base = \"{name}\"\n[env]\nmax_steps = 70\n"));
+        let c = Config::load(Some(&f.0), &[]).unwrap();
+        assert_eq!(
+            (c.env.substeps, c.env.max_steps, c.replay.capacity),
+            (8, 70, 5000)
+        );
+        let missing = write("base = \"no-such-file.toml\"\n");
+        assert!(matches!(
+            Config::load(Some(&missing.0), &[]).unwrap_err(),
+            ConfigError::Read { .. }
+        ));
+        let itself = write("base = \"x\"\n");
+        let own = itself.0.file_name().unwrap().to_str().unwrap().to_string();
+        std::fs::write(&itself.0, format!("base = \"{own}\"\n")).unwrap();
+        let msg = Config::load(Some(&itself.0), &[]).unwrap_err().to_string();
+        assert!(msg.contains("base") && msg.contains("cycle"), "{msg}");
     }
 
     #[test]

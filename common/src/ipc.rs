@@ -55,15 +55,19 @@ pub struct EpisodeMsg {
     pub episode: u32,
     pub length: u32,
     pub heuristic_steps: u32,
+    pub expert_steps: u32,
     pub success: bool,
     pub failure: bool,
     pub timeout: bool,
-    pub _pad: [u8; 1],
+    pub _pad: [u8; 5],
     /// The weight version the episode was acted with.
     pub weight_version: u64,
     pub reward: f64,
     pub terms: [f64; MAX_TERMS],
     pub epsilon: f64,
+    /// The closest grasp-centre to object distance and the best r_fingers (UR3 tasks).
+    pub closest: f64,
+    pub best_fingers: f64,
 }
 
 /// What comes with the weights: their version, the layout, and the learner's progress.

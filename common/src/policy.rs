@@ -1,8 +1,11 @@
 //! The acting policy in plain Rust: the tanh-squashed Gaussian MLP that the learner trains
 //! in libtorch, evaluated on a flat f32 weight array, so that actors never link libtorch.
 //!
-//! Weight layout (version 1): for each linear layer in order, its weight as `[out][in]`
-//! row-major (PyTorch's `nn.Linear` layout), then its bias `[out]`. Layer sizes are
+//! Weight layout (version 1): with observation normalization (`algo.normalize_observations`)
+//! first the input's mean `[in]` and inverse standard deviation `[in]` (the input becomes
+//! `clamp((x - mean) * inv_std, -NORM_CLIP, NORM_CLIP)`); then for each linear layer in
+//! order, its weight as `[out][in]` row-major (PyTorch's `nn.Linear` layout), then its
+//! bias `[out]`. Layer sizes are
 //! `input -> hidden... -> 2 * action`; ReLU after every layer but the last; the last
 //! layer's outputs are the mean (first `action`) and the log-std (next `action`, clamped
 //! to [`LOG_STD_MIN`, `LOG_STD_MAX`]). The action is `tanh(mean + exp(log_std) * eps)`,
@@ -14,6 +17,8 @@ use crate::Rng;
 /// Clamp of the policy's log-std (SAC v2's usual [-20, 2]).
 pub const LOG_STD_MIN: f32 = -20.0;
 pub const LOG_STD_MAX: f32 = 2.0;
+/// Normalized inputs are clipped to +- this many standard deviations (SB3's VecNormalize).
+pub const NORM_CLIP: f32 = 10.0;
 
 /// What a policy sees, concatenated in this order: the state s, then the heuristic z
 /// (if `z`), then the DIAYN skill k (if `skill`).
@@ -55,12 +60,18 @@ impl Inputs {
     }
 }
 
+/// The names of the acting policies' flat weights (as the learner broadcasts them,
+/// deployed policy first) in a learner checkpoint.
+pub const CHECKPOINT_POLICIES: [&str; 2] = ["export.policy0", "export.policy1"];
+
 /// The shape of a policy network.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub struct PolicyLayout {
     pub input: usize,
     pub hidden: Vec<usize>,
     pub action: usize,
+    /// The weights start with the input's normalization (mean, inverse std).
+    pub normalized: bool,
 }
 
 impl PolicyLayout {
@@ -75,7 +86,21 @@ impl PolicyLayout {
 
     /// Number of f32 in the flat weight array.
     pub fn param_count(&self) -> usize {
-        self.sizes().windows(2).map(|w| w[0] * w[1] + w[1]).sum()
+        self.normalizer_len()
+            + self
+                .sizes()
+                .windows(2)
+                .map(|w| w[0] * w[1] + w[1])
+                .sum::<usize>()
+    }
+
+    /// Number of f32 of the input normalization at the start of the weights.
+    pub fn normalizer_len(&self) -> usize {
+        if self.normalized {
+            2 * self.input
+        } else {
+            0
+        }
     }
 
     /// FNV-1a of the layout version and the sizes.
@@ -88,6 +113,9 @@ impl PolicyLayout {
             }
         };
         eat(1); // layout version
+        if self.normalized {
+            eat(u64::MAX);
+        }
         for s in self.sizes() {
             eat(s as u64);
         }
@@ -145,8 +173,16 @@ impl Policy {
         assert_eq!(input.len(), self.layout.input, "policy input size");
         let sizes = self.layout.sizes();
         let layers = sizes.len() - 1;
-        self.a[..input.len()].copy_from_slice(input);
-        let mut off = 0;
+        let n = input.len();
+        let mut off = self.layout.normalizer_len();
+        if self.layout.normalized {
+            let (mean, inv_std) = self.weights[..2 * n].split_at(n);
+            for j in 0..n {
+                self.a[j] = ((input[j] - mean[j]) * inv_std[j]).clamp(-NORM_CLIP, NORM_CLIP);
+            }
+        } else {
+            self.a[..n].copy_from_slice(input);
+        }
         for l in 0..layers {
             let (n_in, n_out) = (sizes[l], sizes[l + 1]);
             let w = &self.weights[off..off + n_in * n_out];
@@ -202,6 +238,7 @@ mod tests {
             input: 2,
             hidden: vec![2],
             action: 1,
+            normalized: false,
         };
         assert_eq!(layout.param_count(), 12);
         let w = vec![1.0, 0.0, 0.0, 1.0, 0.0, -5.0, 1.0, 1.0, 0.0, 0.0, 0.0, 9.0];
@@ -220,5 +257,17 @@ mod tests {
             ..layout.clone()
         };
         assert_ne!(layout.hash(), other.hash());
+        // Normalized: mean (1, 1), inverse std (1, 0.5), then the same layers: the input
+        // (3, 7) becomes (2, 3).
+        let normalized = PolicyLayout {
+            normalized: true,
+            ..layout.clone()
+        };
+        assert_ne!(layout.hash(), normalized.hash());
+        let mut nw = vec![1.0, 1.0, 1.0, 0.5];
+        nw.extend([1.0, 0.0, 0.0, 1.0, 0.0, -5.0, 1.0, 1.0, 0.0, 0.0, 0.0, 9.0]);
+        let mut p = Policy::new(normalized, nw).unwrap();
+        assert_eq!(p.forward(&[3.0, 7.0]).0, &[2.0]);
+        assert_eq!(p.forward(&[1e6, 1.0]).0, &[NORM_CLIP], "clipped");
     }
 }

@@ -8,6 +8,9 @@ const EPISODE: u64 = 2 << 32;
 const REPLAY: u64 = 3 << 32;
 const LEARNER: u64 = 4 << 32;
 const EVAL: u64 = 5 << 32;
+const CURRICULUM: u64 = 6 << 32;
+const DEMO: u64 = 7 << 32;
+const HER: u64 = 8 << 32;
 
 /// The seed of episode `episode` of actor `actor`: its env reset and, through
 /// [`acting_stream`], its action noise, policy selection and DIAYN skill. An actor's
@@ -19,6 +22,29 @@ pub fn episode_seed(master: u64, actor: u32, episode: u64) -> u64 {
 /// The acting stream of the episode reset from `episode_seed`.
 pub fn acting_stream(episode_seed: u64) -> Rng {
     Rng::derive(episode_seed, ACTING)
+}
+
+/// The curriculum stream of the episode reset from `episode_seed` (whether and how long
+/// the expert starts it), apart from the acting stream so that turning the curriculum on
+/// or off leaves the acting draws as they were.
+pub fn curriculum_stream(episode_seed: u64) -> Rng {
+    Rng::derive(episode_seed, CURRICULUM)
+}
+
+/// The reset seed of expert demonstration `index`, and the stream that samples the
+/// demonstrations into batches.
+pub fn demo_seed(master: u64, index: u64) -> u64 {
+    Rng::derive(master ^ DEMO, index).next_u64()
+}
+
+pub fn demo_stream(master: u64) -> Rng {
+    Rng::derive(master, DEMO)
+}
+
+/// The stream that draws the relabelled targets of the episode reset from
+/// `episode_seed`.
+pub fn her_stream(episode_seed: u64) -> Rng {
+    Rng::derive(episode_seed, HER)
 }
 
 /// A restarted actor's identity in the seed streams: generation 0 is the original

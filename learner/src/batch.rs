@@ -19,7 +19,9 @@ pub struct Batch {
     pub s2: Tensor,
     pub a: Tensor,
     pub reward: Tensor,
-    /// 0 for terminal transitions (success, failure), 1 otherwise (time-outs bootstrap).
+    /// 0 for terminal transitions (success, failure), else gamma^(horizon - 1) (1 for a
+    /// plain transition; time-outs bootstrap), so that the TD target
+    /// `r + gamma * not_done * V(s')` discounts an n-step transition's s' by gamma^n.
     pub not_done: Tensor,
     pub z: Tensor,
     pub z2: Tensor,
@@ -35,7 +37,8 @@ fn gather(ts: &[Transition], dim: usize, field: impl Fn(&Transition) -> &[f32]) 
 }
 
 impl Batch {
-    pub fn new(ts: &[Transition], d: &Dims) -> Batch {
+    /// The batch of `ts` (of sizes `d`; `gamma` discounts n-step transitions' bootstraps).
+    pub fn new(ts: &[Transition], d: &Dims, gamma: f64) -> Batch {
         Batch {
             s: gather(ts, d.state, |t| &t.state),
             s2: gather(ts, d.state, |t| &t.next_state),
@@ -43,7 +46,10 @@ impl Batch {
             reward: gather(ts, 1, |t| std::slice::from_ref(&t.reward)),
             not_done: Tensor::from_slice(
                 &ts.iter()
-                    .map(|t| if t.terminal { 0.0f32 } else { 1.0 })
+                    .map(|t| match (t.terminal, t.horizon) {
+                        (true, _) => 0.0f32,
+                        (false, h) => gamma.powi(h as i32 - 1) as f32,
+                    })
                     .collect::<Vec<_>>(),
             )
             .view([ts.len() as i64, 1]),

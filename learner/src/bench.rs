@@ -55,7 +55,7 @@ pub fn bench_update(cfg: &Config, steps: u32, warmup: u32) -> UpdateBench {
             t
         })
         .collect();
-    let b = Batch::new(&batch, &dims);
+    let b = Batch::new(&batch, &dims, cfg.algo.gamma);
     for _ in 0..warmup {
         learner.update(&b);
     }

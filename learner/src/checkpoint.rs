@@ -19,7 +19,8 @@ pub struct Counters {
 const COUNTERS: &str = "run.counters";
 const LAYOUT: &str = "run.layout_hashes";
 
-/// Writes the learner's state, the counters and the acting policies' layout hashes.
+/// Writes the learner's state, the counters, the acting policies' layout hashes and their
+/// exported weights.
 pub fn save(path: &Path, learner: &dyn Learner, c: Counters) -> anyhow::Result<()> {
     let mut tensors = learner.state();
     let counters = [c.episodes, c.env_steps, c.learner_steps, c.weight_version].map(|x| x as i64);
@@ -30,6 +31,15 @@ pub fn save(path: &Path, learner: &dyn Learner, c: Counters) -> anyhow::Result<(
         .map(|p| p.layout.hash() as i64)
         .collect();
     tensors.push((LAYOUT.into(), Tensor::from_slice(&hashes)));
+    // The acting weights exactly as broadcast, for readers without the learner (`actor
+    // render --checkpoint`); loading ignores them.
+    for (p, name) in learner
+        .policies()
+        .iter()
+        .zip(common::policy::CHECKPOINT_POLICIES)
+    {
+        tensors.push((name.to_string(), Tensor::from_slice(&p.weights)));
+    }
     let tmp = path.with_extension("tmp");
     Tensor::write_safetensors(&tensors, &tmp)
         .with_context(|| format!("writing {}", tmp.display()))?;

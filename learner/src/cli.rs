@@ -28,6 +28,29 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Train configs x seeds as `train-local` jobs, up to --jobs at a time; skip finished
+    /// runs, resume stopped ones; then evaluate each run on held-out episodes and write
+    /// results.md, results.csv and the charts into --out. Running it again goes on.
+    Sweep {
+        /// A config file (repeat for several); each run is <out>/<dir>-<name>-s<seed>.
+        #[arg(long = "config", value_name = "FILE", required = true)]
+        configs: Vec<PathBuf>,
+        /// Seeds, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+        seeds: Vec<u64>,
+        /// Runs at a time (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Where the runs, the results table and the charts go.
+        #[arg(long, default_value = "runs/sweep")]
+        out: PathBuf,
+        /// Override one value in every config (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Held-out evaluation episodes per run for the results table.
+        #[arg(long, default_value_t = 50)]
+        eval_episodes: u32,
+    },
     /// Run the learner process of a distributed run (writes runs/<runtime.run_id>/).
     Run {
         #[command(flatten)]
@@ -47,13 +70,21 @@ pub enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
-    /// Evaluate a checkpoint's deployed policy deterministically (mean action).
+    /// Evaluate a checkpoint's deployed policy deterministically (mean action) on the
+    /// task as specified (its own reset, time limit, success and failure rules; the
+    /// return is the paper's reward), whatever the run's training config changed.
     Eval {
         /// runs/<run-id>/checkpoint.safetensors (its config.toml is read beside it).
         #[arg(long)]
         checkpoint: PathBuf,
+        /// Number of evaluation episodes.
         #[arg(long, default_value_t = 20)]
         episodes: u32,
+        /// The episodes' resets derive from this seed (default: the run's run.seed, the
+        /// episodes its training evaluated on).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
     },
@@ -70,9 +101,9 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Charts of runs (like the paper's Figures 2, 6, 7): success rate, return, episode
-    /// length, reaching / grasping / moving rewards against episodes; one curve per method
-    /// with the spread across seeds.
+    /// Charts of runs (like the paper's Figures 2, 6, 7): evaluation and training success,
+    /// return, episode length, reaching / grasping / moving rewards, closest approach;
+    /// one curve per config (all but the seed), mean +- std over its runs.
     Plot {
         /// Run directories (runs/<run-id>).
         #[arg(required = true)]
@@ -83,6 +114,9 @@ pub enum Command {
         /// Moving-average window, episodes.
         #[arg(long, default_value_t = 20)]
         window: usize,
+        /// What the x-axis counts.
+        #[arg(long, value_enum, default_value = "env-steps")]
+        x: crate::plot::XAxis,
     },
     /// A live progress bar of a run (from its progress.json) until it ends.
     Progress {
@@ -144,6 +178,27 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             let report = train_local::train_local(&cfg, &dir, resuming)?;
             print(&report, json)?;
         }
+        Command::Sweep {
+            configs,
+            seeds,
+            jobs,
+            out,
+            set,
+            eval_episodes,
+        } => {
+            let jobs =
+                jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let table = crate::sweep::run(&crate::sweep::SweepArgs {
+                configs,
+                seeds,
+                jobs,
+                out,
+                set,
+                eval_episodes,
+            })?;
+            print!("{}", std::fs::read_to_string(&table)?);
+            eprintln!("[sweep] results in {}", table.display());
+        }
         Command::ResumeCheck { run_dir, set } => {
             let cfg = train_local::resume_config(&run_dir, &set)?;
             let checkpoint = train_local::Trainer::read_checkpoint(&cfg, &run_dir)?;
@@ -172,10 +227,26 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval {
             checkpoint,
             episodes,
+            seed,
             json,
         } => {
-            let report = train_local::evaluate_checkpoint(&checkpoint, episodes)?;
-            print(&report, json)?;
+            let r = train_local::evaluate_checkpoint(&checkpoint, episodes, seed)?;
+            if json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!("{}", checkpoint.display());
+                println!(
+                    "  episodes      {:>8}  (resets from seed {})",
+                    r.episodes, r.seed
+                );
+                println!("  success_rate  {:>8.3}", r.success_rate);
+                println!("  failure_rate  {:>8.3}", r.failure_rate);
+                println!(
+                    "  mean_return   {:>8.2}  (the paper's reward)",
+                    r.mean_return
+                );
+                println!("  mean_length   {:>8.1}", r.mean_length);
+            }
         }
         Command::BenchUpdate {
             config,
@@ -189,8 +260,13 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             let report = crate::bench::bench_update(&cfg, steps, warmup);
             print(&report, json)?;
         }
-        Command::Plot { runs, out, window } => {
-            for f in crate::plot::runs(&runs, &out, window.max(1))? {
+        Command::Plot {
+            runs,
+            out,
+            window,
+            x,
+        } => {
+            for f in crate::plot::runs(&runs, &out, window.max(1), x)? {
                 println!("{}", f.display());
             }
         }

@@ -113,6 +113,7 @@ impl GaussianPolicy {
             input,
             hidden: hidden.to_vec(),
             action: action_dim,
+            normalized: false,
         };
         Self {
             net: Mlp::new(&layout.sizes(), rng),
@@ -127,6 +128,7 @@ impl GaussianPolicy {
             input: s[0] as usize,
             hidden: s[1..s.len() - 1].iter().map(|&h| h as usize).collect(),
             action: self.action_dim as usize,
+            normalized: false,
         }
     }
 

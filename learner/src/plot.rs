@@ -1,6 +1,7 @@
 //! PNG charts (plotters' bitmap backend; text through ab_glyph with the system's DejaVu Sans,
 //! which deploy/bootstrap.sh installs if missing).
 
+use crate::results::{Group, RunData};
 use anyhow::Context;
 use plotters::prelude::*;
 use std::collections::BTreeMap;
@@ -62,115 +63,132 @@ fn value(row: &BTreeMap<String, String>, key: &str) -> anyhow::Result<f64> {
         .with_context(|| format!("column {key}: not a number"))
 }
 
-/// One curve per label: the mean over the runs of that label at each episode, and the
-/// spread (min..max of the runs' smoothed values).
-struct Curve {
-    label: String,
-    mean: Vec<f64>,
-    low: Vec<f64>,
-    high: Vec<f64>,
+/// What the x-axis of the run charts counts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum XAxis {
+    EnvSteps,
+    Episodes,
 }
 
-/// The trailing moving average of `v` over `window` episodes.
-fn smooth(v: &[f64], window: usize) -> Vec<f64> {
+impl XAxis {
+    fn name(self) -> &'static str {
+        match self {
+            XAxis::EnvSteps => "env steps",
+            XAxis::Episodes => "episodes",
+        }
+    }
+}
+
+/// One curve per config: at each grid point the mean and standard deviation over the runs
+/// that reach it, and how many do.
+struct Curve {
+    x: Vec<f64>,
+    mean: Vec<f64>,
+    std: Vec<f64>,
+}
+
+/// Points of the curves.
+const GRID: usize = 300;
+
+/// The trailing moving average of `v` over `window` values.
+fn smooth(v: &[(f64, f64)], window: usize) -> Vec<(f64, f64)> {
     let mut out = Vec::with_capacity(v.len());
     let mut sum = 0.0;
     for i in 0..v.len() {
-        sum += v[i];
+        sum += v[i].1;
         if i >= window {
-            sum -= v[i - window];
+            sum -= v[i - window].1;
         }
-        out.push(sum / (i + 1).min(window) as f64);
+        out.push((v[i].0, sum / (i + 1).min(window) as f64));
     }
     out
 }
 
-/// A run: its label (method, plus epsilon and w_z for EBE-AC) and its episode rows.
-struct Run {
-    label: String,
-    rows: Vec<BTreeMap<String, String>>,
-}
+/// What one panel shows of a run: `(x, value)`.
+type Extract<'a> = &'a dyn Fn(&RunData) -> Vec<(f64, f64)>;
 
-fn load_run(dir: &Path) -> anyhow::Result<Run> {
-    let cfg = common::Config::load(Some(&dir.join("config.toml")), &[])?;
-    let mut label = cfg.algo.method.name().to_string();
-    if cfg.algo.method.is_ebe() {
-        let eps = match &cfg.ebe.epsilon {
-            common::config::Epsilon::Constant(e) => format!("{e}"),
-            common::config::Epsilon::Schedule(_) => "multiple".into(),
-        };
-        label = format!("{label}({eps})");
-        if let common::config::TemperatureSetting::Fixed(w) = cfg.ebe.w_z {
-            label = format!("{label} w_z={w}");
-        }
-    }
-    Ok(Run {
-        label,
-        rows: read_csv(&dir.join("episodes.csv"))?,
-    })
-}
-
-/// Curves of `column` (or the first of `columns` a run has), smoothed over `window`.
-fn curves(runs: &[Run], columns: &[&str], window: usize) -> Vec<Curve> {
-    let mut by_label: BTreeMap<&str, Vec<Vec<f64>>> = BTreeMap::new();
-    for r in runs {
-        let Some(col) = columns
+/// The curve of each group: every run's series (from `extract`, against env steps or
+/// episodes), held from each point to the next and averaged over the runs that reach each
+/// grid point; a run that ends early drops out where it ends (the legend says so).
+fn curves(groups: &[Group], x: XAxis, extract: Extract) -> Vec<Curve> {
+    let mut out = Vec::new();
+    for g in groups {
+        let runs: Vec<Vec<(f64, f64)>> = g
+            .runs
             .iter()
-            .find(|c| r.rows.first().is_some_and(|row| row.contains_key(**c)))
-        else {
-            continue;
-        };
-        let v: Vec<f64> = r
-            .rows
-            .iter()
-            .filter_map(|row| row[*col].parse().ok())
+            .map(|r| {
+                let s = extract(r);
+                match x {
+                    XAxis::EnvSteps => s,
+                    XAxis::Episodes => {
+                        // The episode count at each point's env steps.
+                        let steps: Vec<f64> = r
+                            .episode_series(&["env_steps"])
+                            .iter()
+                            .map(|p| p.0)
+                            .collect();
+                        s.into_iter()
+                            .map(|(at, v)| (steps.partition_point(|&e| e < at) as f64 + 1.0, v))
+                            .collect()
+                    }
+                }
+            })
+            .filter(|s| !s.is_empty())
             .collect();
-        by_label
-            .entry(&r.label)
-            .or_default()
-            .push(smooth(&v, window));
-    }
-    by_label
-        .into_iter()
-        .map(|(label, series)| {
-            let n = series.iter().map(Vec::len).min().unwrap_or(0);
-            let at = |i: usize| series.iter().map(move |s| s[i]);
-            Curve {
-                label: format!("{label} (n={})", series.len()),
-                mean: (0..n)
-                    .map(|i| at(i).sum::<f64>() / series.len() as f64)
-                    .collect(),
-                low: (0..n)
-                    .map(|i| at(i).fold(f64::INFINITY, f64::min))
-                    .collect(),
-                high: (0..n)
-                    .map(|i| at(i).fold(f64::NEG_INFINITY, f64::max))
-                    .collect(),
+        let end = runs.iter().map(|s| s[s.len() - 1].0).fold(0.0, f64::max);
+        let mut c = Curve {
+            x: Vec::new(),
+            mean: Vec::new(),
+            std: Vec::new(),
+        };
+        for k in 0..=GRID {
+            let at = end * k as f64 / GRID as f64;
+            let vals: Vec<f64> = runs
+                .iter()
+                .filter(|s| s[0].0 <= at && at <= s[s.len() - 1].0)
+                .map(|s| s[s.partition_point(|p| p.0 <= at) - 1].1)
+                .collect();
+            if vals.is_empty() {
+                continue;
             }
-        })
-        .collect()
+            let (m, sd) = crate::results::mean_std(&vals);
+            c.x.push(at);
+            c.mean.push(m);
+            c.std.push(sd);
+        }
+        out.push(c);
+    }
+    out
+}
+
+/// 1.2M, 350k, 900.
+fn short(v: f64) -> String {
+    if v >= 1e6 {
+        format!("{:.1}M", v / 1e6)
+    } else if v >= 1e3 {
+        format!("{:.0}k", v / 1e3)
+    } else {
+        format!("{v:.0}")
+    }
 }
 
 fn panel(
     area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
     title: &str,
+    x_axis: XAxis,
     curves: &[Curve],
 ) -> anyhow::Result<()> {
-    let n = curves
+    let x_max = curves
         .iter()
-        .map(|c| c.mean.len())
-        .max()
-        .unwrap_or(1)
-        .max(2);
+        .filter_map(|c| c.x.last().copied())
+        .fold(1.0, f64::max);
     let lo = curves
         .iter()
-        .flat_map(|c| c.low.iter())
-        .cloned()
+        .flat_map(|c| c.mean.iter().zip(&c.std).map(|(m, s)| m - s))
         .fold(f64::INFINITY, f64::min);
     let hi = curves
         .iter()
-        .flat_map(|c| c.high.iter())
-        .cloned()
+        .flat_map(|c| c.mean.iter().zip(&c.std).map(|(m, s)| m + s))
         .fold(f64::NEG_INFINITY, f64::max);
     let (lo, hi) = if lo.is_finite() && hi > lo {
         (lo, hi)
@@ -183,103 +201,177 @@ fn panel(
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(65)
-        .build_cartesian_2d(0.0..n as f64, (lo - pad)..(hi + pad))?;
+        .build_cartesian_2d(0.0..x_max, (lo - pad)..(hi + pad))?;
     chart
         .configure_mesh()
-        .x_desc("episodes")
+        .x_desc(x_axis.name())
+        .x_label_formatter(&|v| short(*v))
         .label_style(("sans-serif", 14))
         .draw()?;
     for (i, c) in curves.iter().enumerate() {
         let color = Palette99::pick(i).to_rgba();
-        if c.low.iter().zip(&c.high).any(|(l, h)| h > l) {
-            let band: Vec<(f64, f64)> = (0..c.low.len())
-                .map(|k| (k as f64, c.high[k]))
-                .chain((0..c.low.len()).rev().map(|k| (k as f64, c.low[k])))
+        if c.std.iter().any(|s| *s > 0.0) {
+            let band: Vec<(f64, f64)> = (0..c.x.len())
+                .map(|k| (c.x[k], c.mean[k] + c.std[k]))
+                .chain((0..c.x.len()).rev().map(|k| (c.x[k], c.mean[k] - c.std[k])))
                 .collect();
             chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.2).filled())))?;
         }
-        chart
-            .draw_series(LineSeries::new(
-                c.mean.iter().enumerate().map(|(k, v)| (k as f64, *v)),
-                color.stroke_width(2),
-            ))?
-            .label(c.label.clone())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(3))
-            });
+        chart.draw_series(LineSeries::new(
+            c.x.iter().copied().zip(c.mean.iter().copied()),
+            color.stroke_width(2),
+        ))?;
     }
-    chart
-        .configure_series_labels()
-        .label_font(("sans-serif", 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::LowerRight)
-        .draw()?;
     Ok(())
 }
 
-/// Charts of runs like the paper's Figures 2, 6 and 7: success rate and episode return
-/// (`curves.png`), episode length and the reaching / grasping / moving rewards
-/// (`terms.png`) against episodes; runs of the same method (and epsilon, w_z) are one
-/// curve, their mean with the spread across seeds as a band. Values are moving averages
+/// Height of the legend strip under the panels, for `n` curves.
+fn legend_height(n: usize) -> u32 {
+    16 + 22 * n as u32
+}
+
+/// The curves' labels in their colours, one per line (the panels share them).
+fn legend(
+    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+    labels: &[String],
+) -> anyhow::Result<()> {
+    for (i, label) in labels.iter().enumerate() {
+        let color = Palette99::pick(i).to_rgba();
+        let y = 8 + 22 * i as i32;
+        area.draw(&PathElement::new(
+            vec![(20, y + 8), (50, y + 8)],
+            color.stroke_width(4),
+        ))?;
+        area.draw(&Text::new(label.clone(), (60, y), ("sans-serif", 15)))?;
+    }
+    Ok(())
+}
+
+/// The legend entry of each group: its label, how many runs, and where they end if not
+/// all at the same point.
+fn labels(groups: &[Group], x: XAxis) -> Vec<String> {
+    groups
+        .iter()
+        .map(|g| {
+            let ends: Vec<f64> = g
+                .runs
+                .iter()
+                .map(|r| match x {
+                    XAxis::EnvSteps => r.env_steps(),
+                    XAxis::Episodes => r.episodes.len() as f64,
+                })
+                .collect();
+            let (lo, hi) = ends.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &e| {
+                (lo.min(e), hi.max(e))
+            });
+            if lo < hi {
+                format!(
+                    "{} (n={}; runs end at {}..{} {})",
+                    g.label,
+                    ends.len(),
+                    short(lo),
+                    short(hi),
+                    x.name()
+                )
+            } else {
+                format!("{} (n={})", g.label, ends.len())
+            }
+        })
+        .collect()
+}
+
+/// A chart of `panels` side by side (title, curves) over the `labels` of their curves.
+fn chart(
+    path: &Path,
+    width: u32,
+    title: &str,
+    x: XAxis,
+    labels: &[String],
+    panels: &[(&str, Vec<Curve>)],
+) -> anyhow::Result<()> {
+    let height = 500 + legend_height(labels.len());
+    let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 22))?;
+    let (plots, key) = root.split_vertically(height - 30 - legend_height(labels.len()));
+    let parts = plots.split_evenly((1, panels.len()));
+    for ((name, curves), area) in panels.iter().zip(parts.iter()) {
+        panel(area, name, x, curves)?;
+    }
+    legend(&key, labels)?;
+    root.present()?;
+    Ok(())
+}
+
+/// Charts of runs like the paper's Figures 2, 6 and 7, against env steps (or episodes):
+/// `curves.png`, the deterministic evaluation's success rate (`eval.csv`), the training
+/// episodes' success rate and their return in the paper's reward; `terms.png`, episode
+/// length, the reaching / grasping / moving rewards per episode and the closest approach
+/// to the object. Runs of one config (everything but the seed) are one curve: the mean
+/// over its runs with a band of +- one standard deviation; the label names the method,
+/// the keys that differ between the configs, and n. Training values are moving averages
 /// over `window` episodes. Returns the files written.
 pub fn runs(
     dirs: &[std::path::PathBuf],
     out: &Path,
     window: usize,
+    x: XAxis,
 ) -> anyhow::Result<Vec<std::path::PathBuf>> {
     load_font()?;
     anyhow::ensure!(!dirs.is_empty(), "no run directories given");
-    let runs: Vec<Run> = dirs
-        .iter()
-        .map(|d| load_run(d).with_context(|| format!("run {}", d.display())))
-        .collect::<anyhow::Result<_>>()?;
+    let groups = crate::results::group(crate::results::load_all(dirs)?);
     std::fs::create_dir_all(out)?;
-    let title = format!("moving average over {window} episodes");
+    let episodes =
+        |cols: &'static [&'static str]| move |r: &RunData| smooth(&r.episode_series(cols), window);
+    let eval = |r: &RunData| r.eval_series("success_rate");
+    let band =
+        format!("mean +- std over seeds; training values: moving average over {window} episodes");
+    // Every panel has a curve for every group (empty if a run lacks the column), so the
+    // colours and the legend agree.
+    let names = labels(&groups, x);
     let a = out.join("curves.png");
-    {
-        let root = BitMapBackend::new(&a, (1400, 520)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let root = root.titled(
-            &format!("Success rate and episode return ({title})"),
-            ("sans-serif", 24),
-        )?;
-        let parts = root.split_evenly((1, 2));
-        panel(
-            &parts[0],
-            "success rate",
-            &curves(&runs, &["success"], window),
-        )?;
-        panel(
-            &parts[1],
-            "episode return",
-            &curves(&runs, &["return"], window),
-        )?;
-        root.present()?;
-    }
+    chart(
+        &a,
+        1800,
+        &format!("Success and return ({band})"),
+        x,
+        &names,
+        &[
+            (
+                "evaluation success (deterministic)",
+                curves(&groups, x, &eval),
+            ),
+            (
+                "training success",
+                curves(&groups, x, &episodes(&["success"])),
+            ),
+            (
+                "episode return (the paper's reward)",
+                curves(&groups, x, &episodes(&["paper_return", "return"])),
+            ),
+        ],
+    )?;
     let b = out.join("terms.png");
-    {
-        let root = BitMapBackend::new(&b, (1800, 480)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let root = root.titled(
-            &format!("Episode length and reward terms per episode ({title})"),
-            ("sans-serif", 24),
-        )?;
-        let parts = root.split_evenly((1, 4));
-        panel(
-            &parts[0],
-            "episode length",
-            &curves(&runs, &["length"], window),
-        )?;
-        panel(&parts[1], "reaching", &curves(&runs, &["reaching"], window))?;
-        panel(&parts[2], "grasping", &curves(&runs, &["grasping"], window))?;
-        panel(
-            &parts[3],
-            "moving (to the target)",
-            &curves(&runs, &["moving", "moving_cube_target"], window),
-        )?;
-        root.present()?;
-    }
+    chart(
+        &b,
+        2200,
+        &format!("Episode length and reward terms per episode ({band})"),
+        x,
+        &names,
+        &[
+            ("episode length", curves(&groups, x, &episodes(&["length"]))),
+            ("reaching", curves(&groups, x, &episodes(&["reaching"]))),
+            ("grasping", curves(&groups, x, &episodes(&["grasping"]))),
+            (
+                "moving (to the target)",
+                curves(&groups, x, &episodes(&["moving", "moving_cube_target"])),
+            ),
+            (
+                "closest approach to the object, m",
+                curves(&groups, x, &episodes(&["closest_distance"])),
+            ),
+        ],
+    )?;
     Ok(vec![a, b])
 }
 

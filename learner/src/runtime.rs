@@ -226,7 +226,7 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
                     client: &client,
                     listener: &listener,
                     wake_replay: &wake_replay,
-                    batch: cfg.algo.batch_size,
+                    batch: trainer.replay_batch_size(),
                     timeout,
                     after: accounted,
                     remaining: cfg.algo.gradient_steps,

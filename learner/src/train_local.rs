@@ -6,6 +6,7 @@
 
 use crate::batch::{Batch, Dims};
 use crate::checkpoint::{self, Counters};
+use crate::demos::Demos;
 use crate::methods::{self, ExportedPolicy, Learner};
 use crate::metrics::{Csv, CsvPrefix, Means};
 use actor::acting::{run_episode, Agent, EpisodeSummary, PolicyWeights};
@@ -20,11 +21,15 @@ use replay::ReplayBuffer;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-/// How the deployed policy did over evaluation episodes.
-#[derive(Clone, Debug, Default, serde::Serialize)]
+/// How the deployed policy did over evaluation episodes (on the task's own rules; the
+/// return is the paper's reward).
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct EvalReport {
     pub episodes: u32,
+    /// The seed the episodes' resets derive from.
+    pub seed: u64,
     pub success_rate: f64,
+    pub failure_rate: f64,
     pub mean_return: f64,
     pub mean_length: f64,
 }
@@ -74,26 +79,29 @@ pub fn weights(policies: Vec<ExportedPolicy>) -> Vec<PolicyWeights> {
 }
 
 /// Runs `episodes` deterministic episodes of the deployed policy (the same reset seeds at
-/// every evaluation).
+/// every evaluation) on the task as specified: its own reset, time limit, success and
+/// failure rules, and the paper's reward for the returns.
 pub fn evaluate(
     cfg: &Config,
     policies: Vec<PolicyWeights>,
     episodes: u32,
+    seed: u64,
 ) -> anyhow::Result<EvalReport> {
-    let mut env = env::make(cfg.run.task, &cfg.env);
+    // The task's own rules, whatever the training config changed (docs/learnable.md).
+    let mut env = env::make(cfg.run.task, &cfg.env.task_rules());
     let spec = env.spec().clone();
     let mut agent = Agent::new(cfg, &spec);
     agent.set_weights(0, policies)?;
     let mut r = EvalReport {
         episodes,
+        seed,
         ..Default::default()
     };
     for e in 0..episodes {
-        let seed = seeds::eval_seed(cfg.run.seed, e as u64);
         let s = run_episode(
             env.as_mut(),
             &mut agent,
-            seed,
+            seeds::eval_seed(seed, e as u64),
             1.0,
             true,
             EpisodeId {
@@ -104,11 +112,13 @@ pub fn evaluate(
             |_, _| {},
         );
         r.success_rate += s.success as u32 as f64;
+        r.failure_rate += s.failure as u32 as f64;
         r.mean_return += s.reward;
         r.mean_length += s.length as f64;
     }
     let n = episodes.max(1) as f64;
     r.success_rate /= n;
+    r.failure_rate /= n;
     r.mean_return /= n;
     r.mean_length /= n;
     Ok(r)
@@ -217,6 +227,8 @@ pub struct Trainer {
     learner: Box<dyn Learner>,
     dims: Dims,
     term_count: usize,
+    /// episodes.csv has the UR3 diagnostics columns.
+    diagnostics: bool,
     counters: Counters,
     episodes_csv: Csv,
     updates_csv: Option<Csv>,
@@ -235,6 +247,8 @@ pub struct Trainer {
     /// all and in a row.
     skipped_blocks: u64,
     skips_in_a_row: u32,
+    /// Expert demonstrations that a share of every batch comes from.
+    demos: Option<Demos>,
 }
 
 /// A run's latest full checkpoint, read and checked ([`Trainer::read_checkpoint`]).
@@ -260,6 +274,9 @@ pub struct ResumeState {
     pub skipped_blocks: u64,
     /// The runtime's own counters (the distributed learner's lag and restart figures).
     pub runtime: serde_json::Value,
+    /// The demonstrations' sampling stream, if the run has demonstrations.
+    #[serde(default)]
+    pub demo_rng: Option<[u64; 6]>,
 }
 
 /// What `progress.json` in a run directory says (rewritten about once a second), for
@@ -283,9 +300,16 @@ pub struct Progress {
     pub started_learner_steps: u64,
 }
 
-/// The columns of episodes.csv for an env of `spec`.
+/// Whether episodes of `spec`'s task have the UR3 diagnostics (closest approach, best
+/// r_fingers).
+fn has_diagnostics(spec: &env::EnvSpec) -> bool {
+    spec.task != common::Task::Pendulum
+}
+
+/// The columns of episodes.csv for an env of `spec`: `return` is what the learner was
+/// paid (with any offset or penalty), `paper_return` the sum of the paper's terms.
 fn episode_columns(spec: &env::EnvSpec) -> Vec<&'static str> {
-    let mut header = vec!["actor", "episode", "env_steps", "return"];
+    let mut header = vec!["actor", "episode", "env_steps", "return", "paper_return"];
     header.extend(spec.term_names);
     header.extend([
         "success",
@@ -293,10 +317,14 @@ fn episode_columns(spec: &env::EnvSpec) -> Vec<&'static str> {
         "timeout",
         "length",
         "heuristic_steps",
+        "expert_steps",
         "epsilon",
         "weight_version",
         "learner_steps",
     ]);
+    if has_diagnostics(spec) {
+        header.extend(["closest_distance", "best_fingers"]);
+    }
     header
 }
 
@@ -317,13 +345,7 @@ impl Trainer {
         let episodes_csv = Csv::create(&run_dir.join("episodes.csv"), &episode_columns(&spec))?;
         let eval_csv = Csv::create(&run_dir.join("eval.csv"), &EVAL_COLUMNS)?;
         let learner = methods::build(cfg, dims(cfg, &spec), seeds::learner_seed(cfg.run.seed));
-        Ok(Self::with_files(
-            cfg,
-            run_dir,
-            &spec,
-            learner,
-            (episodes_csv, None, eval_csv),
-        ))
+        Self::with_files(cfg, run_dir, &spec, learner, (episodes_csv, None, eval_csv))
     }
 
     /// Reads and checks the latest full checkpoint of the run in `run_dir` (nothing is
@@ -386,7 +408,10 @@ impl Trainer {
             updates.map(CsvPrefix::reopen).transpose()?,
             eval.reopen()?,
         );
-        let mut t = Self::with_files(cfg, run_dir, &checkpoint.spec, checkpoint.learner, csvs);
+        let mut t = Self::with_files(cfg, run_dir, &checkpoint.spec, checkpoint.learner, csvs)?;
+        if let (Some(d), Some(rng)) = (&mut t.demos, checkpoint.state.demo_rng) {
+            d.set_rng(common::Rng::from_state(rng));
+        }
         t.counters = checkpoint.counters;
         t.started = checkpoint.counters;
         t.recent = checkpoint.state.recent.iter().copied().collect();
@@ -403,8 +428,8 @@ impl Trainer {
         spec: &env::EnvSpec,
         learner: Box<dyn Learner>,
         (episodes_csv, updates_csv, eval_csv): (Csv, Option<Csv>, Csv),
-    ) -> Self {
-        Self {
+    ) -> anyhow::Result<Self> {
+        Ok(Self {
             episodes_csv,
             eval_csv,
             updates_csv,
@@ -413,6 +438,7 @@ impl Trainer {
             learner,
             dims: dims(cfg, spec),
             term_count: spec.term_names.len(),
+            diagnostics: has_diagnostics(spec),
             counters: Counters::default(),
             means: Means::default(),
             recent: Default::default(),
@@ -424,7 +450,13 @@ impl Trainer {
             last_checkpoint: 0,
             skipped_blocks: 0,
             skips_in_a_row: 0,
-        }
+            demos: Demos::new(cfg)?,
+        })
+    }
+
+    /// Transitions to ask replay for per batch: the batch less its demonstrations.
+    pub fn replay_batch_size(&self) -> usize {
+        self.cfg.algo.batch_size - self.demos.as_ref().map_or(0, Demos::take)
     }
 
     /// Whether a periodic full checkpoint is due (`train.checkpoint_every`).
@@ -478,6 +510,7 @@ impl Trainer {
             recent: self.recent.iter().copied().collect(),
             skipped_blocks: self.skipped_blocks,
             runtime,
+            demo_rng: self.demos.as_ref().map(|d| d.rng().state()),
         };
         let tmp = dir.join("resume.json.tmp");
         std::fs::write(&tmp, serde_json::to_string_pretty(&state)?)?;
@@ -539,12 +572,17 @@ impl Trainer {
             let mut fault: Option<String> = None;
             for _ in 0..cfg.algo.gradient_steps {
                 sample(&mut self.batch)?;
+                if let Some(d) = &mut self.demos {
+                    d.sample_into(&mut self.batch);
+                }
                 if fault.is_some() {
                     // The rest of a skipped block is drawn (replay's stream goes on as
                     // always) but not trained on.
                     continue;
                 }
-                let stats = self.learner.update(&Batch::new(&self.batch, &self.dims));
+                let stats =
+                    self.learner
+                        .update(&Batch::new(&self.batch, &self.dims, cfg.algo.gamma));
                 if let Some((name, v)) = stats.iter().find(|(_, v)| !v.is_finite()) {
                     fault = Some(format!(
                         "non-finite {name} = {v} ({}) at learner step {}",
@@ -603,23 +641,29 @@ impl Trainer {
             }
         }
 
+        let terms = &ep.terms[..self.term_count];
         let mut row = vec![
             actor.to_string(),
             c.episodes.to_string(),
             c.env_steps.to_string(),
             fmt(ep.reward),
+            fmt(terms.iter().sum()),
         ];
-        row.extend(ep.terms[..self.term_count].iter().map(|&t| fmt(t)));
+        row.extend(terms.iter().map(|&t| fmt(t)));
         row.extend([
             (ep.success as u8).to_string(),
             (ep.failure as u8).to_string(),
             (ep.timeout as u8).to_string(),
             ep.length.to_string(),
             ep.heuristic_steps.to_string(),
+            ep.expert_steps.to_string(),
             fmt(ep.epsilon),
             ep.weight_version.to_string(),
             c.learner_steps.to_string(),
         ]);
+        if self.diagnostics {
+            row.extend([fmt(ep.closest), fmt(ep.best_fingers)]);
+        }
         self.episodes_csv.row(&row)?;
         self.recent.push_back((ep.reward, ep.success));
         if self.recent.len() > 20 {
@@ -690,7 +734,8 @@ impl Trainer {
 
     /// Evaluates the deployed policy and logs it to eval.csv.
     fn evaluate(&mut self) -> anyhow::Result<EvalReport> {
-        let e = evaluate(&self.cfg, self.policies(), self.cfg.train.eval_episodes)?;
+        let cfg = &self.cfg;
+        let e = evaluate(cfg, self.policies(), cfg.train.eval_episodes, cfg.run.seed)?;
         let c = self.counters;
         self.eval_csv.row(&[
             c.episodes.to_string(),
@@ -781,6 +826,7 @@ pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result
     };
     let interrupt = common::cli::termination_flag()?;
     let interrupted = || interrupt.load(std::sync::atomic::Ordering::Relaxed);
+    let mut episode_buf = Vec::new();
     while !trainer.done() && !interrupted() {
         let episode = trainer.counters().episodes;
         let seed = seeds::episode_seed(master, 0, episode);
@@ -795,11 +841,13 @@ pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result
                 generation: 0,
                 episode: episode as u32,
             },
-            |t, _| {
-                replay.push(*t);
-            },
+            |t, _| episode_buf.push(*t),
         );
-        let batch_size = cfg.algo.batch_size;
+        actor::episode_data::prepare(cfg, &mut episode_buf, seed);
+        for t in episode_buf.drain(..) {
+            replay.push(t);
+        }
+        let batch_size = trainer.replay_batch_size();
         let updated = trainer.episode_end(0, &ep, replay.len(), true, |batch| {
             replay.sample_into(&mut replay_rng, batch_size, batch);
             Ok(())
@@ -828,14 +876,20 @@ pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result
 }
 
 /// Loads the run of `checkpoint` (its sibling config.toml) and evaluates its deployed
-/// policy.
-pub fn evaluate_checkpoint(checkpoint_path: &Path, episodes: u32) -> anyhow::Result<EvalReport> {
+/// policy on `episodes` episodes reset from `seed` (default: the run's master seed, the
+/// episodes training evaluated on).
+pub fn evaluate_checkpoint(
+    checkpoint_path: &Path,
+    episodes: u32,
+    seed: Option<u64>,
+) -> anyhow::Result<EvalReport> {
     let dir = checkpoint_path.parent().unwrap_or(Path::new("."));
     let config_path = dir.join("config.toml");
     let cfg = Config::load(Some(&config_path), &[])?;
     let (learner, _) =
         load_learner(&cfg, checkpoint_path).map_err(|e| common::cli::BadInput(format!("{e:#}")))?;
-    evaluate(&cfg, weights(learner.policies()), episodes)
+    let seed = seed.unwrap_or(cfg.run.seed);
+    evaluate(&cfg, weights(learner.policies()), episodes, seed)
 }
 
 /// Reads the learner back from a run's checkpoint (for tests and resumption).

@@ -105,16 +105,25 @@ fn td_targets_bootstrap_truncations_not_terminals() {
         truncated: true,
         ..Default::default()
     };
-    let b = Batch::new(&[terminal, truncated], &dims);
-    assert_eq!(values(&b.not_done), vec![0.0, 1.0]);
+    let three_step = Transition {
+        reward: 1.0,
+        horizon: 3,
+        ..Default::default()
+    };
+    let b = Batch::new(&[terminal, truncated, three_step], &dims, 0.99);
     let a = agent(3);
-    let v2 = Tensor::from_slice(&[10.0f32, 10.0]).view([2, 1]);
+    let v2 = Tensor::from_slice(&[10.0f32, 10.0, 10.0]).view([3, 1]);
     let y = values(&a.td_target(&b.reward, &b.not_done, &v2));
     assert_eq!(y[0], 1.0, "terminal: no bootstrap");
     assert!(
         (y[1] - (1.0 + 0.99 * 10.0)).abs() < 1e-5,
         "truncated: bootstrap, {}",
         y[1]
+    );
+    assert!(
+        (y[2] - (1.0 + 0.99f32.powi(3) * 10.0)).abs() < 1e-5,
+        "a 3-step transition bootstraps with gamma^3, {}",
+        y[2]
     );
     // The soft value itself is checked against the networks in tests/gradients.rs.
 }
@@ -158,7 +167,7 @@ fn sac_step_fits_the_critic() {
             t
         })
         .collect();
-    let b = Batch::new(&ts, &dims);
+    let b = Batch::new(&ts, &dims, 0.99);
     let mut a = agent(3);
     let first = a
         .step(&b.s, &b.a, &b.reward, &b.not_done, &b.s2)
@@ -194,7 +203,7 @@ fn diayn_pseudo_reward_uses_the_current_discriminator_and_is_clipped() {
             t
         })
         .collect();
-    let b = Batch::new(&ts, &dims);
+    let b = Batch::new(&ts, &dims, 0.99);
     let r0 = values(&skills.pseudo_reward(&b)).iter().sum::<f64>();
     for _ in 0..300 {
         skills.update(&b);
@@ -214,7 +223,7 @@ fn diayn_pseudo_reward_uses_the_current_discriminator_and_is_clipped() {
     let mut far = ts[0];
     far.skill[..2].copy_from_slice(&[40.0, 40.0]);
     far.next_state[0] = 40.0;
-    let r = values(&skills.pseudo_reward(&Batch::new(&[far], &dims)))[0];
+    let r = values(&skills.pseudo_reward(&Batch::new(&[far], &dims, 0.99)))[0];
     assert!(r.abs() == 4.0, "{r}");
     // The reward the critics see: r + lambda_D r_D.
     let r_d = skills.pseudo_reward(&b);

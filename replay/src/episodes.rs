@@ -45,9 +45,10 @@ impl Assembler {
                 r.discarded += 1;
                 continue;
             };
-            let continues = staged
-                .last()
-                .is_some_and(|last| last.episode_id() == t.episode_id() && last.step + 1 == t.step);
+            // The next step of the staged episode, or a relabelled copy after its steps.
+            let continues = staged.last().is_some_and(|last| {
+                last.episode_id() == t.episode_id() && (t.relabelled || last.step + 1 == t.step)
+            });
             if !continues {
                 r.discarded += staged.len();
                 staged.clear();
@@ -58,7 +59,7 @@ impl Assembler {
                 continue;
             }
             staged.push(*t);
-            if t.ends_episode() {
+            if t.last {
                 r.inserted += staged.len();
                 for s in staged.drain(..) {
                     buffer.push(s);
@@ -83,6 +84,7 @@ mod tests {
                 episode: id.episode,
                 step,
                 truncated: step + 1 == len,
+                last: step + 1 == len,
                 ..Default::default()
             })
             .collect()
@@ -117,5 +119,13 @@ mod tests {
         assert_eq!(buffer.len(), 140);
         assert!(buffer.iter().all(|t| t.episode_id() != id(0, 0, 1)));
         assert!(a.inserted.covers(id(0, 0, 5)) && a.inserted.covers(id(0, 1, 0)));
+        // n-step windows that reach the end carry its terminal flag before the last step:
+        // the episode still goes in whole, at its last step.
+        let mut nstep = episode(id(1, 0, 1), 5);
+        for t in &mut nstep[2..] {
+            t.terminal = true;
+        }
+        assert_eq!(a.accept(&nstep[..4], &mut buffer).inserted, 0);
+        assert_eq!(a.accept(&nstep[4..], &mut buffer).inserted, 5);
     }
 }

@@ -11,10 +11,10 @@ use common::{Rng, Transition};
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::Path;
 
-const MAGIC: &[u8; 8] = b"EBEREPL1";
+const MAGIC: &[u8; 8] = b"EBEREPL2";
 /// Bytes per transition in the file.
 const RECORD: usize =
-    4 * (2 * MAX_STATE + MAX_ACTION + 2 * MAX_Z + SKILL_DIM + MAX_TERMS + 1) + 4 + 3 * 4;
+    4 * (2 * MAX_STATE + MAX_ACTION + 2 * MAX_Z + SKILL_DIM + MAX_TERMS + 1) + 4 + 3 * 4 + 4;
 
 /// Bytes before the first transition: magic, count, the stream's state, the cut.
 const HEADER: usize = 8 + 8 + 6 * 8 + 2 * MAX_ACTORS * 4;
@@ -64,6 +64,8 @@ fn encode(t: &Transition, out: &mut Vec<u8>) {
     for x in [t.actor, t.episode, t.step] {
         out.extend_from_slice(&x.to_le_bytes());
     }
+    out.extend_from_slice(&t.horizon.to_le_bytes());
+    out.extend_from_slice(&[t.last as u8, t.relabelled as u8]);
 }
 
 fn take_f32s<const N: usize>(bytes: &mut &[u8]) -> [f32; N] {
@@ -94,6 +96,9 @@ fn decode(mut b: &[u8]) -> Option<Transition> {
     let (terminal, truncated) = (flag(b[0])?, flag(b[1])?);
     let (acting, generation) = (Acting(b[2]), b[3]);
     b = &b[4..];
+    let (actor, episode, step) = (take_u32(&mut b), take_u32(&mut b), take_u32(&mut b));
+    let horizon = u16::from_le_bytes([b[0], b[1]]);
+    let (last, relabelled) = (flag(b[2])?, flag(b[3])?);
     Some(Transition {
         state,
         next_state,
@@ -107,9 +112,12 @@ fn decode(mut b: &[u8]) -> Option<Transition> {
         truncated,
         acting,
         generation,
-        actor: take_u32(&mut b),
-        episode: take_u32(&mut b),
-        step: take_u32(&mut b),
+        actor,
+        episode,
+        step,
+        horizon,
+        last,
+        relabelled,
     })
 }
 
@@ -232,6 +240,8 @@ mod tests {
                 step: 0,
                 reward: i as f32 * 0.5,
                 terminal: true,
+                last: true,
+                horizon: 3,
                 acting: Acting::HEURISTIC,
                 ..Default::default()
             };

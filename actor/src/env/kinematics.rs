@@ -8,7 +8,9 @@
 //! table); `physical_parameters.yaml` lists the same points in the URDF link frames,
 //! e.g. upper arm (-0.11365, 0, 0.1157) = (0.13 - 0.24365, 0, 0.1157).
 
-use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{
+    Isometry3, Matrix3, Matrix6, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6,
+};
 use std::f64::consts::{FRAC_PI_2, PI};
 
 /// Standard DH parameters of the UR3, m and rad.
@@ -160,6 +162,41 @@ pub fn dls_velocities(q: &[f64; 6], twist: &Vector6<f64>, lambda: f64) -> Vector
     let jjt = j * j.transpose() + Matrix6::identity() * (lambda * lambda);
     let y = jjt.lu().solve(twist).unwrap_or_else(Vector6::zeros);
     j.transpose() * y
+}
+
+/// The grasp-centre orientation pointing down with the finger axis (y6) at `yaw`.
+pub fn down_at(yaw: f64) -> UnitQuaternion<f64> {
+    // yaw 0: y6 = +x, z6 = -z, x6 = y6 x z6 = +y.
+    let r0 = Rotation3::from_matrix_unchecked(Matrix3::new(
+        0.0, 1.0, 0.0, //
+        1.0, 0.0, 0.0, //
+        0.0, 0.0, -1.0,
+    ));
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+        * UnitQuaternion::from_rotation_matrix(&r0)
+}
+
+/// The yaw of the finger axis y6 in the world's xy-plane.
+pub fn gripper_yaw(r: &UnitQuaternion<f64>) -> f64 {
+    let y6 = r * Vector3::y();
+    y6.y.atan2(y6.x)
+}
+
+/// The arm's joint velocities (rad/s) that give the grasp centre the linear velocity `v`
+/// and the angular velocity `w`, each joint capped at `speed_fraction` of its limit.
+pub fn joint_velocities(
+    q: &[f64; 6],
+    v: Vector3<f64>,
+    w: Vector3<f64>,
+    lambda: f64,
+    speed_fraction: f64,
+) -> [f64; 6] {
+    let twist = Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z);
+    let dq = dls_velocities(q, &twist, lambda);
+    std::array::from_fn(|i| {
+        let cap = JOINTS[i].max_speed * speed_fraction;
+        dq[i].clamp(-cap, cap)
+    })
 }
 
 #[cfg(test)]

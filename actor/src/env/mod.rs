@@ -1,6 +1,7 @@
 //! The environments behind one trait: the two UR3 tasks of the paper (rapier3d) and
 //! Pendulum, the classic continuous-control check for the learner.
 
+pub mod cartesian;
 pub mod kinematics;
 pub mod pendulum;
 pub mod ur3;
@@ -20,6 +21,9 @@ pub struct EnvSpec {
     /// Names of the reward terms, in the order of [`Step::terms`].
     pub term_names: &'static [&'static str],
     pub max_steps: u32,
+    /// The time-out ends the episode without bootstrapping (`env.time_feature`: time is
+    /// observed, so nothing follows the last step).
+    pub timeout_terminal: bool,
 }
 
 /// What the policy sees after a reset or a step.

@@ -44,6 +44,7 @@ impl Pendulum {
                 action_dim: 1,
                 term_names: TERMS,
                 max_steps: EPISODE_STEPS,
+                timeout_terminal: false,
             },
             theta: 0.0,
             theta_dot: 0.0,

@@ -13,9 +13,10 @@
 //! works towards +x.
 
 use super::kinematics::{self as kin, JOINTS, TCP_OFFSET};
-use super::{Env, EnvSpec, Failure, Observation, Outcome, Step, MAX_TERMS};
+use super::{cartesian, Env, EnvSpec, Failure, Observation, Outcome, Step, MAX_TERMS};
 use ::nalgebra::Isometry3;
-use common::{config::EnvConfig, Rng, Task};
+use common::config::{ActionSpace, EnvConfig};
+use common::{Rng, Task, Transition};
 use rapier3d::prelude::*;
 use std::f32::consts::PI;
 
@@ -96,9 +97,12 @@ pub mod ranges {
     pub const DRAG_STICK_YAW: (f64, f64) = (-0.25, 0.25);
 }
 
-/// Offsets into the state vector (appendix C.1.1): robot 29, cube 13, [stick 13,] target 13.
-/// Each object block is position 3, quaternion (x, y, z, w) 4, linear and angular velocity 3 + 3.
+/// Offsets into the state vector (appendix C.1.1): robot 29, cube 13, [stick 13,] target 13,
+/// then, with `env.time_feature`, the remaining time (1 entry). Each object block is
+/// position 3, quaternion (x, y, z, w) 4, linear and angular velocity 3 + 3.
 pub mod state {
+    use common::Task;
+
     pub const JOINT_POS: usize = 0;
     pub const JOINT_VEL: usize = 6;
     pub const EE_POS: usize = 12;
@@ -112,9 +116,16 @@ pub mod state {
     pub const CUBE: usize = ROBOT;
     /// Pick-and-Drag only.
     pub const STICK: usize = ROBOT + OBJECT;
-    /// The target block is always the last one.
-    pub fn target(state_dim: usize) -> usize {
-        state_dim - OBJECT
+    /// The target block follows the objects.
+    pub fn target(task: Task) -> usize {
+        match task {
+            Task::PickAndDrag => STICK + OBJECT,
+            _ => CUBE + OBJECT,
+        }
+    }
+    /// The paper's state size of `task` (without the time feature).
+    pub fn paper_dim(task: Task) -> usize {
+        target(task) + OBJECT
     }
 }
 
@@ -697,6 +708,7 @@ pub fn reward_terms(task: Task, f: &Facts, t: u32) -> [f32; MAX_TERMS] {
         0.0
     };
     let mut r = [0.0; MAX_TERMS];
+    r[success_term(task)] = success;
     r[0] = -f.gripper.distance(object);
     r[1] = fingers(object, f.pads);
     r[2] = grasping(contacts);
@@ -704,24 +716,88 @@ pub fn reward_terms(task: Task, f: &Facts, t: u32) -> [f32; MAX_TERMS] {
         Task::PickAndDrag => {
             r[3] = -object.distance(f.cube);
             r[4] = -f.cube.distance(f.target);
-            r[5] = success;
         }
         _ => {
             r[3] = -f.cube.distance(f.target);
-            r[4] = success;
         }
     }
     r
 }
 
-/// The reward of a step: the sum of its terms, less `failure_penalty` if a failure ends
-/// the episode there (`env.failure_penalty`; the terms stay the paper's).
-pub fn step_reward(terms: &[f32; MAX_TERMS], outcome: Outcome, failure_penalty: f32) -> f32 {
+/// Where `task`'s r_success is among its terms (the last one).
+pub fn success_term(task: Task) -> usize {
+    match task {
+        Task::PickAndDrag => DRAG_TERMS.len() - 1,
+        _ => LIFT_TERMS.len() - 1,
+    }
+}
+
+/// The reward of a step: the sum of `task`'s terms with r_success times
+/// `env.success_scale`, plus `env.reward_offset`, less `env.failure_penalty` if a failure
+/// ends the episode there (the terms themselves stay the paper's).
+pub fn step_reward(task: Task, terms: &[f32; MAX_TERMS], outcome: Outcome, cfg: &EnvConfig) -> f32 {
     let penalty = match outcome {
-        Outcome::Failure(_) => failure_penalty,
+        Outcome::Failure(_) => cfg.failure_penalty,
         _ => 0.0,
     };
-    terms.iter().sum::<f32>() - penalty
+    let extra_success = (cfg.success_scale - 1.0) * terms[success_term(task)];
+    terms.iter().sum::<f32>() + extra_success + cfg.reward_offset - penalty
+}
+
+/// Whether the target sensor (a ball of [`TARGET_RADIUS`] at `target`) touches the cube
+/// at `cube` with orientation `quat` (x, y, z, w): the ball-box intersection rapier's
+/// sensor reports.
+pub fn cube_touches_target(cube: Vector, quat: [f32; 4], target: Vector) -> bool {
+    let r = Rotation::from_xyzw(quat[0], quat[1], quat[2], quat[3]).normalize();
+    let local = r.inverse() * (target - cube);
+    let half = Vector::splat(CUBE_SIZE / 2.0);
+    local.distance(local.clamp(-half, half)) <= TARGET_RADIUS
+}
+
+/// Hindsight relabelling (HER): transition `t` of `task` as if the target had been at
+/// `goal` all along: the target in s and s', the heuristics that use it, the moving and
+/// success terms, the reward and the end flags, as the env computes them (the offset and
+/// any failure penalty are kept from `t`; a failure stays terminal).
+pub fn relabel(task: Task, cfg: &EnvConfig, t: &Transition, goal: Vector) -> Transition {
+    let mut r = *t;
+    let at = state::target(task);
+    let cube = |s: &[f32]| Vector::new(s[state::CUBE], s[state::CUBE + 1], s[state::CUBE + 2]);
+    for s in [&mut r.state, &mut r.next_state] {
+        s[at..at + 3].copy_from_slice(&goal.to_array());
+    }
+    let c2 = cube(&t.next_state);
+    let q = &t.next_state[state::CUBE + 3..state::CUBE + 7];
+    let success = cube_touches_target(c2, [q[0], q[1], q[2], q[3]], goal);
+    let (moving, bonus) = match task {
+        Task::PickAndDrag => (4, 5),
+        _ => (3, 4),
+    };
+    r.terms[moving] = -c2.distance(goal);
+    r.terms[bonus] = if success {
+        T_MAX - (t.step + 1) as f32
+    } else {
+        0.0
+    };
+    r.reward = t.reward
+        + (r.terms[moving] - t.terms[moving])
+        + cfg.success_scale * (r.terms[bonus] - t.terms[bonus]);
+    // Heuristics: the distances to the target (appendix D.3, E.3).
+    let stick = |s: &[f32]| Vector::new(s[state::STICK], s[state::STICK + 1], s[state::STICK + 2]);
+    for (z, s) in [(&mut r.z, &t.state), (&mut r.next_z, &t.next_state)] {
+        match task {
+            Task::PickAndDrag => {
+                z[2] = cube(s).distance(goal);
+                z[3] = stick(s).distance(goal);
+            }
+            _ => z[1] = cube(s).distance(goal),
+        }
+    }
+    let was_success = t.terms[bonus] > 0.0;
+    r.terminal = success || (t.terminal && !was_success);
+    r.truncated = t.truncated && !success;
+    r.relabelled = true;
+    r.last = false;
+    r
 }
 
 /// The heuristic information z = f(s) of `task` (appendix D.3 and E.3).
@@ -765,8 +841,9 @@ impl History {
     }
 }
 
-/// The outcome after step `t` of `max_steps`.
-pub fn outcome(task: Task, f: &Facts, h: &History, t: u32, max_steps: u32) -> Outcome {
+/// The outcome after step `t` of `cfg.max_steps` (Pick-and-Lift's pushing rule only with
+/// `cfg.push_terminates`).
+pub fn outcome(task: Task, f: &Facts, h: &History, t: u32, cfg: &EnvConfig) -> Outcome {
     if f.cube_in_target {
         return Outcome::Success;
     }
@@ -783,12 +860,12 @@ pub fn outcome(task: Task, f: &Facts, h: &History, t: u32, max_steps: u32) -> Ou
         _ => {
             let moved = (f.cube.truncate() - h.cube_start.truncate()).length();
             let untouched = !f.cube_contacts[0] && !f.cube_contacts[1];
-            if moved > PUSH_LIMIT && untouched {
+            if cfg.push_terminates && moved > PUSH_LIMIT && untouched {
                 return Outcome::Failure(Failure::CubePushed);
             }
         }
     }
-    if t >= max_steps {
+    if t >= cfg.max_steps {
         Outcome::TimeOut
     } else {
         Outcome::Running
@@ -807,17 +884,21 @@ pub struct Ur3Env {
 
 impl Ur3Env {
     pub fn new(task: Task, cfg: EnvConfig) -> Self {
-        let (state_dim, z_dim, term_names) = match task {
-            Task::PickAndDrag => (68, 7, DRAG_TERMS),
-            _ => (55, 5, LIFT_TERMS),
+        let (z_dim, term_names) = match task {
+            Task::PickAndDrag => (7, DRAG_TERMS),
+            _ => (5, LIFT_TERMS),
         };
         let spec = EnvSpec {
             task,
-            state_dim,
+            state_dim: state::paper_dim(task) + cfg.time_feature as usize,
             z_dim,
-            action_dim: 7,
+            action_dim: match cfg.action_space {
+                ActionSpace::JointVelocity => 7,
+                ActionSpace::Cartesian => cartesian::ACTION_DIM,
+            },
             term_names,
             max_steps: cfg.max_steps,
+            timeout_terminal: cfg.time_feature,
         };
         let layout = Layout::sample(task, &mut Rng::new(0));
         let scene = Scene::build(&cfg, &layout);
@@ -887,6 +968,10 @@ impl Ur3Env {
         state.extend_from_slice(&s.target_pos.to_array());
         state.extend_from_slice(&[0.0, 0.0, 0.0, 1.0]);
         state.extend_from_slice(&[0.0; 6]);
+        if self.cfg.time_feature {
+            let max = self.cfg.max_steps as f32;
+            state.push((max - self.t as f32) / max);
+        }
         debug_assert_eq!(state.len(), self.spec.state_dim);
         Observation {
             state,
@@ -906,26 +991,31 @@ impl Env for Ur3Env {
     }
 
     fn step(&mut self, action: &[f32]) -> Step {
-        let mut velocity = [0.0f32; 6];
-        for i in 0..6 {
-            velocity[i] = action[i].clamp(-1.0, 1.0) * JOINTS[i].max_speed as f32;
-        }
+        let scale = self.cfg.action_scale;
+        let (velocity, gripper) = match self.cfg.action_space {
+            ActionSpace::JointVelocity => (
+                std::array::from_fn(|i| {
+                    action[i].clamp(-1.0, 1.0) * JOINTS[i].max_speed as f32 * scale
+                }),
+                action[6],
+            ),
+            ActionSpace::Cartesian => {
+                let q = self.scene.joints().0.map(|x| x as f64);
+                let dt = self.cfg.control_dt as f64;
+                let v = cartesian::joint_velocities(self.spec.task, &q, action, dt, scale as f64);
+                (v, action[cartesian::ACTION_DIM - 1])
+            }
+        };
         self.scene
-            .advance(&velocity, action[6] > 0.0, self.cfg.substeps);
+            .advance(&velocity, gripper > 0.0, self.cfg.substeps);
         self.t += 1;
         let f = self.scene.facts();
         self.history.observe(&f);
         let terms = reward_terms(self.spec.task, &f, self.t);
-        let outcome = outcome(
-            self.spec.task,
-            &f,
-            &self.history,
-            self.t,
-            self.cfg.max_steps,
-        );
+        let outcome = outcome(self.spec.task, &f, &self.history, self.t, &self.cfg);
         Step {
             obs: self.observe(&f),
-            reward: step_reward(&terms, outcome, self.cfg.failure_penalty),
+            reward: step_reward(self.spec.task, &terms, outcome, &self.cfg),
             terms,
             outcome,
         }
@@ -1008,17 +1098,45 @@ mod tests {
 
     #[test]
     fn the_failure_penalty_comes_off_failure_steps_only() {
+        let lift = Task::PickAndLift;
         let terms = [-0.5, 0.25, 1.0, -0.25, 0.0, 0.0];
         let pushed = Outcome::Failure(Failure::CubePushed);
+        let paper = EnvConfig::default();
         assert_eq!(
-            step_reward(&terms, pushed, 0.0),
+            step_reward(lift, &terms, pushed, &paper),
             0.5,
             "the paper: no penalty"
         );
-        assert_eq!(step_reward(&terms, pushed, 40.0), -39.5);
+        let cfg = EnvConfig {
+            failure_penalty: 40.0,
+            ..paper.clone()
+        };
+        assert_eq!(step_reward(lift, &terms, pushed, &cfg), -39.5);
         for other in [Outcome::Running, Outcome::Success, Outcome::TimeOut] {
-            assert_eq!(step_reward(&terms, other, 40.0), 0.5, "{other:?}");
+            assert_eq!(step_reward(lift, &terms, other, &cfg), 0.5, "{other:?}");
         }
+        let offset = EnvConfig {
+            reward_offset: -2.0,
+            ..cfg
+        };
+        assert_eq!(step_reward(lift, &terms, Outcome::Running, &offset), -1.5);
+        assert_eq!(
+            step_reward(lift, &terms, pushed, &offset),
+            -41.5,
+            "offset and penalty"
+        );
+        // r_success scaled: Lift's fifth term, Drag's sixth.
+        let scaled = EnvConfig {
+            success_scale: 3.0,
+            ..EnvConfig::default()
+        };
+        let won = [-0.5, 0.25, 1.0, -0.25, 10.0, 0.0];
+        assert_eq!(step_reward(lift, &won, Outcome::Success, &scaled), 30.5);
+        let drag_won = [-0.5, 0.25, 1.0, -0.25, -0.5, 10.0];
+        assert_eq!(
+            step_reward(Task::PickAndDrag, &drag_won, Outcome::Success, &scaled),
+            30.0
+        );
     }
 
     #[test]
@@ -1055,7 +1173,8 @@ mod tests {
             cube_start: facts().cube,
             stick_lifted: false,
         };
-        let lift = |f: &Facts, h: &History, t| outcome(Task::PickAndLift, f, h, t, 100);
+        let paper = EnvConfig::default();
+        let lift = |f: &Facts, h: &History, t| outcome(Task::PickAndLift, f, h, t, &paper);
         let mut f = facts();
         assert_eq!(lift(&f, &h, 5), Outcome::Running);
         assert_eq!(lift(&f, &h, 100), Outcome::TimeOut);
@@ -1076,6 +1195,15 @@ mod tests {
         assert_eq!(lift(&f, &h, 5), Outcome::Running);
         f.cube_contacts = [false, false];
         assert_eq!(lift(&f, &h, 5), Outcome::Failure(Failure::CubePushed));
+        let no_push_rule = EnvConfig {
+            push_terminates: false,
+            ..EnvConfig::default()
+        };
+        assert_eq!(
+            outcome(Task::PickAndLift, &f, &h, 5, &no_push_rule),
+            Outcome::Running,
+            "env.push_terminates = false"
+        );
         f.cube.x = h.cube_start.x + PUSH_LIMIT - 0.005;
         assert_eq!(
             lift(&f, &h, 5),
@@ -1083,7 +1211,7 @@ mod tests {
             "small nudges are allowed"
         );
         // Pick-and-Drag: a stick on the table is only dropped after it was lifted.
-        let drag = |f: &Facts, h: &History| outcome(Task::PickAndDrag, f, h, 5, 100);
+        let drag = |f: &Facts, h: &History| outcome(Task::PickAndDrag, f, h, 5, &paper);
         let f = facts();
         assert_eq!(drag(&f, &h), Outcome::Running);
         let mut held = facts();

@@ -21,7 +21,7 @@ use super::diayn::Skills;
 use super::{agent_state, export, load_agent, temperature, ExportedPolicy, Learner, Stats};
 use crate::batch::{input, Batch, Dims};
 use crate::sac::{Bonus, SacAgent, Sampled};
-use common::config::{Config, Epsilon, MiEstimator, TemperatureSetting};
+use common::config::{Config, MiEstimator, Schedule, TemperatureSetting};
 use common::Rng;
 use std::collections::BTreeMap;
 use tch::{Kind, Tensor};
@@ -32,7 +32,7 @@ pub struct EbeAc {
     /// pi_z on (s, z) (and k with DIAYN).
     heur: SacAgent,
     skills: Option<Skills>,
-    epsilon: Epsilon,
+    epsilon: Schedule,
     eps_now: f64,
     beta: f64,
     estimator: MiEstimator,
@@ -374,7 +374,7 @@ mod tests {
                     t
                 })
                 .collect();
-            let stats = e.update(&Batch::new(&ts, &d));
+            let stats = e.update(&Batch::new(&ts, &d, 0.99));
             assert!(stats.iter().all(|(_, v)| v.is_finite()), "{stats:?}");
             let mi = stats.iter().find(|(k, _)| *k == "mi").unwrap().1;
             assert!(mi.is_finite());

@@ -3,6 +3,7 @@
 
 pub mod diayn;
 pub mod ebe_ac;
+pub mod normalize;
 pub mod sac;
 
 use crate::batch::{Batch, Dims};
@@ -53,13 +54,19 @@ pub fn temperature(cfg: &Config, setting: TemperatureSetting, action: usize) -> 
     }
 }
 
-/// The learner of `cfg.algo.method` for a task of sizes `dims`, initialized from `seed`.
+/// The learner of `cfg.algo.method` for a task of sizes `dims`, initialized from `seed`
+/// (with `algo.normalize_observations`, behind the normalization).
 pub fn build(cfg: &Config, dims: Dims, seed: u64) -> Box<dyn Learner> {
     let mut rng = Rng::derive(seed, 0x1ea7);
-    match cfg.algo.method {
+    let method: Box<dyn Learner> = match cfg.algo.method {
         Method::Sac | Method::SacZ => Box::new(sac::Sac::new(cfg, dims, &mut rng)),
         Method::Diayn | Method::DiaynZ => Box::new(diayn::Diayn::new(cfg, dims, &mut rng)),
         Method::EbeAc | Method::EbeAcDiayn => Box::new(ebe_ac::EbeAc::new(cfg, dims, &mut rng)),
+    };
+    if cfg.algo.normalize_observations {
+        Box::new(normalize::Normalized::new(method, cfg.algo.method, dims))
+    } else {
+        method
     }
 }
 

@@ -1,0 +1,296 @@
+//! Runs read back for comparison: their resolved config, `episodes.csv` and `eval.csv`;
+//! grouping by the whole config except the seed (and the keys that only say where a run
+//! lives or how often it reports); labels that name the method and the keys that differ;
+//! and each run's summary figures (what `learner sweep` tabulates and `learner plot` draws).
+
+use crate::plot::read_csv;
+use anyhow::Context;
+use common::config::{Schedule, TemperatureSetting};
+use common::Config;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Config keys that do not change what a run learns: ignored when grouping runs.
+const NOT_THE_EXPERIMENT: &[&str] = &[
+    "run.seed",
+    "train.total_env_steps",
+    "train.threads",
+    "train.runs_dir",
+    "train.eval_every",
+    "train.eval_episodes",
+    "train.checkpoint_every",
+    "train.keep_checkpoints",
+    "runtime.run_id",
+    "runtime.iceoryx2_config",
+    "runtime.peer_timeout",
+];
+
+/// One CSV row, column -> value.
+pub type Row = BTreeMap<String, String>;
+
+/// A run directory read back.
+pub struct RunData {
+    pub dir: PathBuf,
+    pub cfg: Config,
+    pub episodes: Vec<Row>,
+    /// Empty if the run has not evaluated yet.
+    pub eval: Vec<Row>,
+}
+
+impl RunData {
+    pub fn load(dir: &Path) -> anyhow::Result<RunData> {
+        let cfg = Config::load(Some(&dir.join("config.toml")), &[])?;
+        let episodes = read_csv(&dir.join("episodes.csv"))?;
+        anyhow::ensure!(
+            !episodes.is_empty(),
+            "{}: no episodes yet",
+            dir.join("episodes.csv").display()
+        );
+        let eval_path = dir.join("eval.csv");
+        let eval = if eval_path.exists() {
+            read_csv(&eval_path)?
+        } else {
+            Vec::new()
+        };
+        Ok(RunData {
+            dir: dir.to_path_buf(),
+            cfg,
+            episodes,
+            eval,
+        })
+    }
+
+    /// `(env_steps, value)` of `column` over the episodes (the first of `columns` the run
+    /// has); empty if it has none of them.
+    pub fn episode_series(&self, columns: &[&str]) -> Vec<(f64, f64)> {
+        series(&self.episodes, columns)
+    }
+
+    /// `(env_steps, value)` of `column` of `eval.csv`.
+    pub fn eval_series(&self, column: &str) -> Vec<(f64, f64)> {
+        series(&self.eval, &[column])
+    }
+
+    /// Env steps of the run so far.
+    pub fn env_steps(&self) -> f64 {
+        self.episodes
+            .last()
+            .and_then(|r| r.get("env_steps")?.parse().ok())
+            .unwrap_or(0.0)
+    }
+}
+
+fn series(rows: &[Row], columns: &[&str]) -> Vec<(f64, f64)> {
+    let Some(col) = columns
+        .iter()
+        .find(|c| rows.first().is_some_and(|r| r.contains_key(**c)))
+    else {
+        return Vec::new();
+    };
+    rows.iter()
+        .filter_map(|r| Some((r.get("env_steps")?.parse().ok()?, r[*col].parse().ok()?)))
+        .collect()
+}
+
+/// The method's label as the paper writes it: `sac`, `ebe_ac(0.1)`, `ebe_ac(multiple)
+/// w_z=0`, ...
+pub fn method_label(cfg: &Config) -> String {
+    let mut label = cfg.algo.method.name().to_string();
+    if cfg.algo.method.is_ebe() {
+        let eps = match &cfg.ebe.epsilon {
+            Schedule::Constant(e) => format!("{e}"),
+            Schedule::Stages(_) => "multiple".into(),
+        };
+        label = format!("{label}({eps})");
+        if let TemperatureSetting::Fixed(w) = cfg.ebe.w_z {
+            label = format!("{label} w_z={w}");
+        }
+    }
+    label
+}
+
+/// The resolved config as dotted keys -> values, without [`NOT_THE_EXPERIMENT`].
+fn experiment_keys(cfg: &Config) -> BTreeMap<String, String> {
+    fn walk(prefix: &str, v: &toml::Value, out: &mut BTreeMap<String, String>) {
+        match v {
+            toml::Value::Table(t) => {
+                for (k, v) in t {
+                    let key = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    walk(&key, v, out);
+                }
+            }
+            other => {
+                out.insert(prefix.to_string(), other.to_string());
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    let table = toml::Value::try_from(cfg).expect("a Config always serializes");
+    walk("", &table, &mut out);
+    for k in NOT_THE_EXPERIMENT {
+        out.remove(*k);
+    }
+    out
+}
+
+/// Runs of one config (all but the seed), with a label that tells it from the others.
+pub struct Group {
+    pub label: String,
+    pub runs: Vec<RunData>,
+}
+
+/// Groups `runs` by their whole config except the seed (and [`NOT_THE_EXPERIMENT`]);
+/// each label is the method's, then every key whose value differs between the groups
+/// (method keys aside), e.g. `sac env.action_space="cartesian"`. Groups keep the order
+/// in which their first run came.
+pub fn group(runs: Vec<RunData>) -> Vec<Group> {
+    let mut keyed: Vec<(BTreeMap<String, String>, Vec<RunData>)> = Vec::new();
+    for r in runs {
+        let k = experiment_keys(&r.cfg);
+        match keyed.iter_mut().find(|(key, _)| *key == k) {
+            Some((_, v)) => v.push(r),
+            None => keyed.push((k, vec![r])),
+        }
+    }
+    let differing: Vec<String> = keyed
+        .first()
+        .map(|(first, _)| {
+            let mut all: std::collections::BTreeSet<&String> = first.keys().collect();
+            for (k, _) in &keyed {
+                all.extend(k.keys());
+            }
+            all.into_iter()
+                .filter(|key| {
+                    !key.starts_with("algo.method")
+                        && !key.starts_with("ebe.epsilon")
+                        && !key.starts_with("ebe.w_z")
+                        && keyed.iter().any(|(k, _)| k.get(*key) != first.get(*key))
+                })
+                .cloned()
+                .collect()
+        })
+        .unwrap_or_default();
+    keyed
+        .into_iter()
+        .map(|(keys, runs)| {
+            let mut label = method_label(&runs[0].cfg);
+            for d in &differing {
+                let v = keys.get(d).map_or("-", String::as_str);
+                label.push_str(&format!(" {d}={v}"));
+            }
+            Group { label, runs }
+        })
+        .collect()
+}
+
+/// A run's summary figures.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct Summary {
+    pub env_steps: f64,
+    /// The last evaluation's success rate (training's periodic evaluation).
+    pub final_eval_success: f64,
+    pub final_eval_return: f64,
+    /// Env steps at the first evaluation with success >= 0.5 (`None`: never).
+    pub steps_to_half_success: Option<f64>,
+    /// The area under the evaluation success curve over env steps, as a fraction of the
+    /// run's length (the curve starts at 0 success at 0 steps).
+    pub success_auc: f64,
+}
+
+/// The summary figures of `run`.
+pub fn summarize(run: &RunData) -> Summary {
+    let success = run.eval_series("success_rate");
+    let ret = run.eval_series("mean_return");
+    let mut auc = 0.0;
+    let mut prev = (0.0, 0.0);
+    for &p in &success {
+        auc += (p.0 - prev.0) * (p.1 + prev.1) / 2.0;
+        prev = p;
+    }
+    Summary {
+        env_steps: run.env_steps(),
+        final_eval_success: success.last().map_or(0.0, |p| p.1),
+        final_eval_return: ret.last().map_or(f64::NAN, |p| p.1),
+        steps_to_half_success: success.iter().find(|p| p.1 >= 0.5).map(|p| p.0),
+        success_auc: if prev.0 > 0.0 { auc / prev.0 } else { 0.0 },
+    }
+}
+
+/// Mean and (population) standard deviation.
+pub fn mean_std(v: &[f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+/// Reads every run in `dirs`, naming the one that fails.
+pub fn load_all(dirs: &[PathBuf]) -> anyhow::Result<Vec<RunData>> {
+    dirs.iter()
+        .map(|d| RunData::load(d).with_context(|| format!("run {}", d.display())))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(sets: &[&str], eval: &[(f64, f64)]) -> RunData {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let row = |s: f64, v: f64| -> Row {
+            [("env_steps", s), ("success_rate", v), ("mean_return", 1.0)]
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect()
+        };
+        RunData {
+            dir: PathBuf::from("x"),
+            cfg: Config::load(None, &sets).unwrap(),
+            episodes: vec![row(eval.last().map_or(0.0, |p| p.0), 0.0)],
+            eval: eval.iter().map(|&(s, v)| row(s, v)).collect(),
+        }
+    }
+
+    #[test]
+    fn runs_group_by_config_except_the_seed_and_labels_name_what_differs() {
+        let groups = group(vec![
+            run(&["run.seed=1"], &[]),
+            run(&["run.seed=2", "train.total_env_steps=5"], &[]),
+            run(&["run.seed=1", "replay.capacity=2000"], &[]),
+            run(&["algo.method=\"ebe_ac\""], &[]),
+        ]);
+        let labels: Vec<&str> = groups.iter().map(|g| g.label.as_str()).collect();
+        assert_eq!(
+            labels,
+            [
+                "sac replay.capacity=1000",
+                "sac replay.capacity=2000",
+                "ebe_ac(0.1) replay.capacity=1000"
+            ]
+        );
+        assert_eq!(groups[0].runs.len(), 2, "seeds and lengths are one config");
+    }
+
+    #[test]
+    fn summary_figures() {
+        let r = run(&[], &[(100.0, 0.0), (200.0, 0.6), (400.0, 1.0)]);
+        let s = summarize(&r);
+        assert_eq!(s.final_eval_success, 1.0);
+        assert_eq!(s.steps_to_half_success, Some(200.0));
+        // Trapezoids: 0 + 30 + 160 over 400 steps.
+        assert!((s.success_auc - 190.0 / 400.0).abs() < 1e-12);
+        assert_eq!(
+            summarize(&run(&[], &[(100.0, 0.2)])).steps_to_half_success,
+            None
+        );
+        let (m, sd) = mean_std(&[1.0, 3.0]);
+        assert_eq!((m, sd), (2.0, 1.0));
+    }
+}

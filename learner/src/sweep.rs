@@ -1,0 +1,409 @@
+//! `learner sweep`: configs x seeds as `learner train-local` jobs, up to `--jobs` at a time;
+//! finished runs are skipped and stopped ones resumed from their checkpoints, so running
+//! the same command again goes on where a sweep stopped. At the end every run is evaluated
+//! on held-out episodes and the results table (Markdown and CSV) and the charts are
+//! written beside the runs.
+
+use crate::results::{self, mean_std, RunData};
+use anyhow::Context;
+use common::cli::{BadInput, Interrupted};
+use common::Config;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+/// The evaluation episodes of the results table reset from `HELD_OUT + run.seed`: seeds
+/// that training never evaluated on.
+pub const HELD_OUT: u64 = 1000;
+
+/// What `learner sweep` was asked.
+pub struct SweepArgs {
+    pub configs: Vec<PathBuf>,
+    pub seeds: Vec<u64>,
+    pub jobs: usize,
+    pub out: PathBuf,
+    pub set: Vec<String>,
+    pub eval_episodes: u32,
+}
+
+/// One run of the sweep.
+struct Job {
+    /// `<config's directory>-<config's name>`, e.g. `pick-and-lift-sac`.
+    label: String,
+    seed: u64,
+    config: PathBuf,
+    sets: Vec<String>,
+    dir: PathBuf,
+    resolved: Config,
+    state: State,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum State {
+    New,
+    Resume,
+    Done,
+}
+
+/// The label of a config file: its directory's name and its own, `pick-and-lift-sac`.
+fn label(config: &Path) -> String {
+    let stem = config.file_stem().map(|s| s.to_string_lossy().into_owned());
+    let parent = config
+        .parent()
+        .and_then(Path::file_name)
+        .map(|s| s.to_string_lossy().into_owned());
+    match (parent, stem) {
+        (Some(p), Some(s)) => format!("{p}-{s}"),
+        (None, Some(s)) => s,
+        _ => "config".into(),
+    }
+}
+
+/// Every job, checked before any starts: configs that load, distinct labels, and run
+/// directories that are either new or made from the same config.
+fn plan(a: &SweepArgs) -> anyhow::Result<Vec<Job>> {
+    if a.jobs == 0 {
+        return Err(BadInput("--jobs: expected an integer >= 1".into()).into());
+    }
+    if a.seeds.is_empty() || a.configs.is_empty() {
+        return Err(BadInput("expected at least one --config and one seed".into()).into());
+    }
+    let out = a.out.display().to_string();
+    let mut jobs: Vec<Job> = Vec::new();
+    for config in &a.configs {
+        let label = label(config);
+        if let Some(other) = jobs
+            .iter()
+            .find(|j| j.label == label && j.config != *config)
+        {
+            return Err(BadInput(format!(
+                "--config {} and {}: both are labelled `{label}` (directory and file name); rename one",
+                other.config.display(),
+                config.display()
+            ))
+            .into());
+        }
+        for &seed in &a.seeds {
+            let mut sets = a.set.clone();
+            sets.push(format!("run.seed={seed}"));
+            sets.push(format!(
+                "train.runs_dir={}",
+                toml::Value::String(out.clone())
+            ));
+            let resolved = Config::load(Some(config), &sets)?;
+            let dir = a.out.join(format!("{label}-s{seed}"));
+            let state = match std::fs::read_to_string(dir.join("config.toml")) {
+                Err(_) => State::New,
+                Ok(text) if text != resolved.to_toml() => {
+                    return Err(BadInput(format!(
+                        "{}: this run was made from another config than {} with these --set values: remove it or choose another --out",
+                        dir.display(),
+                        config.display()
+                    ))
+                    .into())
+                }
+                Ok(_) if dir.join("report.json").exists() => State::Done,
+                Ok(_) if dir.join("checkpoints").join("latest").exists() => State::Resume,
+                // Stopped before its first checkpoint: nothing to go on from.
+                Ok(_) => State::New,
+            };
+            jobs.push(Job {
+                label: label.clone(),
+                seed,
+                config: config.clone(),
+                sets,
+                dir,
+                resolved,
+                state,
+            });
+        }
+    }
+    Ok(jobs)
+}
+
+/// Starts `job` as a child `learner train-local` (a new run or `--resume`), its output
+/// appended to `<run dir>.log`.
+fn start(job: &Job) -> anyhow::Result<Child> {
+    let exe = std::env::current_exe().context("finding the learner binary")?;
+    let mut cmd = Command::new(exe);
+    cmd.arg("train-local");
+    match job.state {
+        State::Resume => {
+            cmd.arg("--resume").arg(&job.dir);
+        }
+        _ => {
+            if job.dir.exists() {
+                std::fs::remove_dir_all(&job.dir)
+                    .with_context(|| format!("removing {}", job.dir.display()))?;
+            }
+            cmd.arg("--config").arg(&job.config);
+            for s in &job.sets {
+                cmd.arg("--set").arg(s);
+            }
+            cmd.arg("--run-id")
+                .arg(job.dir.file_name().expect("a run directory name"));
+        }
+    }
+    let log = job.dir.with_extension("log");
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log)
+        .with_context(|| format!("opening {}", log.display()))?;
+    cmd.stdout(file.try_clone()?)
+        .stderr(file)
+        .stdin(Stdio::null());
+    cmd.env("NO_COLOR", "1");
+    cmd.spawn().context("starting learner train-local")
+}
+
+/// The progress of a running job, from its progress.json.
+fn fraction_done(dir: &Path) -> f64 {
+    std::fs::read_to_string(dir.join("progress.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<crate::train_local::Progress>(&t).ok())
+        .map_or(0.0, |p| {
+            p.env_steps as f64 / p.total_env_steps.max(1) as f64
+        })
+}
+
+/// Runs the sweep; returns the results table's path.
+pub fn run(a: &SweepArgs) -> anyhow::Result<PathBuf> {
+    let mut jobs = plan(a)?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let stop = common::cli::termination_flag()?;
+    let total = jobs.len();
+    let done_before = jobs.iter().filter(|j| j.state == State::Done).count();
+    eprintln!(
+        "[sweep] {total} runs in {}: {done_before} finished, {} to resume, {} to start; {} at a time",
+        a.out.display(),
+        jobs.iter().filter(|j| j.state == State::Resume).count(),
+        jobs.iter().filter(|j| j.state == State::New).count(),
+        a.jobs
+    );
+    let mut queue: std::collections::VecDeque<usize> = (0..total)
+        .filter(|&i| jobs[i].state != State::Done)
+        .collect();
+    let mut running: Vec<(usize, Child, Instant)> = Vec::new();
+    let mut failed = Vec::new();
+    let mut last_status = Instant::now();
+    let mut forwarded = false;
+    while !(queue.is_empty() && running.is_empty()) {
+        while running.len() < a.jobs && !stop.load(Ordering::Relaxed) {
+            let Some(i) = queue.pop_front() else { break };
+            let child = start(&jobs[i])?;
+            eprintln!(
+                "[sweep] start {} ({})",
+                jobs[i].dir.display(),
+                if jobs[i].state == State::Resume {
+                    "resume"
+                } else {
+                    "new"
+                }
+            );
+            running.push((i, child, Instant::now()));
+        }
+        if stop.load(Ordering::Relaxed) && !forwarded {
+            forwarded = true;
+            queue.clear();
+            // A signal to the sweep alone (not its process group) reaches the jobs too:
+            // each saves its checkpoint and exits.
+            for (_, child, _) in &running {
+                // SAFETY: kill(2) on the pid of a child this process started and still owns.
+                unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+            }
+        }
+        std::thread::sleep(Duration::from_millis(500));
+        let mut k = 0;
+        while k < running.len() {
+            if let Some(status) = running[k].1.try_wait()? {
+                let (i, _, t0) = running.swap_remove(k);
+                let minutes = t0.elapsed().as_secs_f64() / 60.0;
+                if status.success() {
+                    jobs[i].state = State::Done;
+                    eprintln!("[sweep] done {} ({minutes:.1} min)", jobs[i].dir.display());
+                } else if !stop.load(Ordering::Relaxed) {
+                    eprintln!(
+                        "[sweep] FAILED {} ({status}); see {}",
+                        jobs[i].dir.display(),
+                        jobs[i].dir.with_extension("log").display()
+                    );
+                    failed.push(i);
+                }
+            } else {
+                k += 1;
+            }
+        }
+        if last_status.elapsed() > Duration::from_secs(30) && !running.is_empty() {
+            last_status = Instant::now();
+            let finished = jobs.iter().filter(|j| j.state == State::Done).count();
+            let now: Vec<String> = running
+                .iter()
+                .map(|(i, _, _)| {
+                    let j = &jobs[*i];
+                    format!(
+                        "{}-s{} {:.0} %",
+                        j.label,
+                        j.seed,
+                        100.0 * fraction_done(&j.dir)
+                    )
+                })
+                .collect();
+            eprintln!(
+                "[sweep] {finished}/{total} done; running: {}",
+                now.join(", ")
+            );
+        }
+    }
+    if stop.load(Ordering::Relaxed) {
+        return Err(Interrupted(
+            "sweep interrupted: the running jobs saved their checkpoints; run the same command again to go on".into(),
+        )
+        .into());
+    }
+    anyhow::ensure!(
+        failed.is_empty(),
+        "{} of {total} runs failed: {}",
+        failed.len(),
+        failed
+            .iter()
+            .map(|&i| jobs[i].dir.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    report(&jobs, &a.out, a.eval_episodes)
+}
+
+/// The held-out evaluation of a finished run (cached in `final_eval.json`).
+fn held_out_eval(job: &Job, episodes: u32) -> anyhow::Result<crate::train_local::EvalReport> {
+    let cache = job.dir.join("final_eval.json");
+    if let Some(r) = std::fs::read_to_string(&cache)
+        .ok()
+        .and_then(|t| serde_json::from_str::<crate::train_local::EvalReport>(&t).ok())
+        .filter(|r| r.episodes == episodes && r.seed == HELD_OUT + job.seed)
+    {
+        return Ok(r);
+    }
+    let r = crate::train_local::evaluate_checkpoint(
+        &job.dir.join("checkpoint.safetensors"),
+        episodes,
+        Some(HELD_OUT + job.seed),
+    )?;
+    std::fs::write(&cache, serde_json::to_string_pretty(&r)?)?;
+    Ok(r)
+}
+
+fn wall_seconds(dir: &Path) -> f64 {
+    std::fs::read_to_string(dir.join("report.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v["wall_seconds"].as_f64())
+        .unwrap_or(f64::NAN)
+}
+
+/// Writes `results.csv` (a row per run), `results.md` (a row per config: mean +- std over
+/// seeds) and the charts of each task; returns the Markdown's path.
+fn report(jobs: &[Job], out: &Path, episodes: u32) -> anyhow::Result<PathBuf> {
+    let mut csv = String::from(
+        "config,method,task,seed,env_steps,wall_s,heldout_success,heldout_return,final_eval_success,steps_to_half_success,success_auc\n",
+    );
+    let mut md = format!(
+        "| config | method | runs | held-out success ({episodes} episodes) | per seed | env steps to eval success >= 0.5 | success AUC | held-out return | wall min per run |\n|---|---|---|---|---|---|---|---|---|\n"
+    );
+    let mut labels: Vec<&str> = jobs.iter().map(|j| j.label.as_str()).collect();
+    labels.dedup();
+    for label in labels {
+        let mut rows = Vec::new();
+        for j in jobs.iter().filter(|j| j.label == label) {
+            let run = RunData::load(&j.dir)?;
+            let s = results::summarize(&run);
+            let e = held_out_eval(j, episodes)?;
+            let wall = wall_seconds(&j.dir);
+            csv.push_str(&format!(
+                "{label},{},{},{},{},{wall:.0},{:.4},{:.3},{:.4},{},{:.4}\n",
+                results::method_label(&j.resolved),
+                j.resolved.run.task.name(),
+                j.seed,
+                s.env_steps,
+                e.success_rate,
+                e.mean_return,
+                s.final_eval_success,
+                s.steps_to_half_success
+                    .map_or(String::new(), |v| format!("{v}")),
+                s.success_auc
+            ));
+            rows.push((j.seed, s, e, wall));
+        }
+        let col =
+            |f: &dyn Fn(&(u64, results::Summary, crate::train_local::EvalReport, f64)) -> f64| {
+                mean_std(&rows.iter().map(f).collect::<Vec<_>>())
+            };
+        let (succ, succ_sd) = col(&|r| r.2.success_rate);
+        let (auc, auc_sd) = col(&|r| r.1.success_auc);
+        let (ret, ret_sd) = col(&|r| r.2.mean_return);
+        let (wall, _) = col(&|r| r.3 / 60.0);
+        let reached: Vec<f64> = rows
+            .iter()
+            .filter_map(|r| r.1.steps_to_half_success)
+            .collect();
+        let steps = if reached.is_empty() {
+            format!("never ({} runs)", rows.len())
+        } else {
+            let (m, sd) = mean_std(&reached);
+            let never = rows.len() - reached.len();
+            let tail = if never > 0 {
+                format!("; {never} never")
+            } else {
+                String::new()
+            };
+            format!("{m:.0} +- {sd:.0} ({} runs{tail})", reached.len())
+        };
+        let per_seed: Vec<String> = rows
+            .iter()
+            .map(|r| format!("s{}: {:.2}", r.0, r.2.success_rate))
+            .collect();
+        let method = results::method_label(
+            &jobs
+                .iter()
+                .find(|j| j.label == label)
+                .expect("a job")
+                .resolved,
+        );
+        md.push_str(&format!(
+            "| {label} | {method} | {} | {succ:.2} +- {succ_sd:.2} | {} | {steps} | {auc:.2} +- {auc_sd:.2} | {ret:.1} +- {ret_sd:.1} | {wall:.1} |\n",
+            rows.len(),
+            per_seed.join(", ")
+        ));
+    }
+    md.push_str(&format!(
+        "\nHeld-out success: deterministic episodes of the final policy reset from seeds {HELD_OUT} + run seed (never evaluated during training), on the task's own rules; return in the paper's reward. Env steps to eval success >= 0.5 and the AUC come from the periodic evaluations during training. +- is the standard deviation over seeds.\n"
+    ));
+    std::fs::write(out.join("results.csv"), csv)?;
+    let md_path = out.join("results.md");
+    std::fs::write(&md_path, md)?;
+    let mut tasks: Vec<common::Task> = jobs.iter().map(|j| j.resolved.run.task).collect();
+    tasks.sort_by_key(|t| t.name());
+    tasks.dedup();
+    for task in tasks {
+        let dirs: Vec<PathBuf> = jobs
+            .iter()
+            .filter(|j| j.resolved.run.task == task)
+            .map(|j| j.dir.clone())
+            .collect();
+        let charts = if tasks_len(jobs) > 1 {
+            out.join(task.name())
+        } else {
+            out.to_path_buf()
+        };
+        crate::plot::runs(&dirs, &charts, 20, crate::plot::XAxis::EnvSteps)?;
+    }
+    Ok(md_path)
+}
+
+fn tasks_len(jobs: &[Job]) -> usize {
+    let mut t: Vec<&str> = jobs.iter().map(|j| j.resolved.run.task.name()).collect();
+    t.sort();
+    t.dedup();
+    t.len()
+}
