@@ -10,7 +10,7 @@
 # Usage: deploy/local.sh [N] [--config FILE] [--set section.key=value ...] [--run-id ID]
 #        deploy/local.sh [N] --resume runs/<id> [--set section.key=value ...]
 #   N actors (default 1; on resume, the run's); default config
-#   configs/pick-and-lift/ebe_ac.toml; a new run is shortened to 50,000 env steps (override
+#   configs/learnable/pick-and-lift/ebe_ac.toml (the learnable profile); a new run is shortened to 50,000 env steps (override
 #   with --set train.total_env_steps=...). --resume goes on with a stopped run from its latest
 #   checkpoint (its config.toml plus any --set, e.g. a larger train.total_env_steps).
 set -euo pipefail
@@ -48,7 +48,7 @@ if [[ -n $resume ]]; then
   run_id=$(basename "$resume")
   runs=$(dirname "$resume")
 else
-  config=${config:-$root/configs/pick-and-lift/ebe_ac.toml}
+  config=${config:-$root/configs/learnable/pick-and-lift/ebe_ac.toml}
   sets=(--set train.total_env_steps=50000 "${sets[@]}")
   name=$(basename "$(dirname "$config")")-$(basename "$config" .toml)
   run_id=${run_id:-$name-$(date +%Y%m%d-%H%M%S)}

@@ -90,6 +90,7 @@ fn config(file: &str) -> Config {
 fn success_is_the_optimum_of_the_learnable_profile() {
     let learnable = config("learnable/pick-and-lift/sac.toml");
     let share = success_beats_holding(&learnable);
+    eprintln!("learnable profile: success beats holding on {share:.3} of the episodes");
     assert!(
         share >= 0.95,
         "success beats holding on {share:.2} of the episodes"
@@ -97,5 +98,6 @@ fn success_is_the_optimum_of_the_learnable_profile() {
     // The paper's reward (and joint actions, bootstrapped time-outs): holding pays more.
     let paper = config("pick-and-lift/sac.toml");
     let share = success_beats_holding(&paper);
+    eprintln!("paper: success beats holding on {share:.3} of the episodes");
     assert!(share < 0.5, "paper: success beats holding on {share:.2}");
 }

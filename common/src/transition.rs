@@ -119,23 +119,20 @@ pub fn n_step(episode: &mut [Transition], n: u32, gamma: f64) {
     if n == 1 {
         return;
     }
-    let plain: Vec<(f32, [f32; MAX_STATE], [f32; MAX_Z], bool, bool)> = episode
-        .iter()
-        .map(|t| (t.reward, t.next_state, t.next_z, t.terminal, t.truncated))
-        .collect();
+    let plain = episode.to_vec();
     for (i, t) in episode.iter_mut().enumerate() {
         let end = (i + n).min(plain.len());
         let (mut sum, mut discount) = (0.0f64, 1.0f64);
         for p in &plain[i..end] {
-            sum += discount * p.0 as f64;
+            sum += discount * p.reward as f64;
             discount *= gamma;
         }
         let last = &plain[end - 1];
         t.reward = sum as f32;
-        t.next_state = last.1;
-        t.next_z = last.2;
-        t.terminal = last.3;
-        t.truncated = last.4;
+        t.next_state = last.next_state;
+        t.next_z = last.next_z;
+        t.terminal = last.terminal;
+        t.truncated = last.truncated;
         t.horizon = (end - i) as u16;
     }
 }

@@ -302,6 +302,14 @@ fn wall_seconds(dir: &Path) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
+/// One run's figures in the results table.
+struct RunRow {
+    seed: u64,
+    summary: results::Summary,
+    eval: crate::train_local::EvalReport,
+    wall: f64,
+}
+
 /// Writes `results.csv` (a row per run), `results.md` (a row per config: mean +- std over
 /// seeds) and the charts of each task; returns the Markdown's path.
 fn report(jobs: &[Job], out: &Path, episodes: u32) -> anyhow::Result<PathBuf> {
@@ -333,19 +341,21 @@ fn report(jobs: &[Job], out: &Path, episodes: u32) -> anyhow::Result<PathBuf> {
                     .map_or(String::new(), |v| format!("{v}")),
                 s.success_auc
             ));
-            rows.push((j.seed, s, e, wall));
+            rows.push(RunRow {
+                seed: j.seed,
+                summary: s,
+                eval: e,
+                wall,
+            });
         }
-        let col =
-            |f: &dyn Fn(&(u64, results::Summary, crate::train_local::EvalReport, f64)) -> f64| {
-                mean_std(&rows.iter().map(f).collect::<Vec<_>>())
-            };
-        let (succ, succ_sd) = col(&|r| r.2.success_rate);
-        let (auc, auc_sd) = col(&|r| r.1.success_auc);
-        let (ret, ret_sd) = col(&|r| r.2.mean_return);
-        let (wall, _) = col(&|r| r.3 / 60.0);
+        let col = |f: &dyn Fn(&RunRow) -> f64| mean_std(&rows.iter().map(f).collect::<Vec<_>>());
+        let (succ, succ_sd) = col(&|r| r.eval.success_rate);
+        let (auc, auc_sd) = col(&|r| r.summary.success_auc);
+        let (ret, ret_sd) = col(&|r| r.eval.mean_return);
+        let (wall, _) = col(&|r| r.wall / 60.0);
         let reached: Vec<f64> = rows
             .iter()
-            .filter_map(|r| r.1.steps_to_half_success)
+            .filter_map(|r| r.summary.steps_to_half_success)
             .collect();
         let steps = if reached.is_empty() {
             format!("never ({} runs)", rows.len())
@@ -361,7 +371,7 @@ fn report(jobs: &[Job], out: &Path, episodes: u32) -> anyhow::Result<PathBuf> {
         };
         let per_seed: Vec<String> = rows
             .iter()
-            .map(|r| format!("s{}: {:.2}", r.0, r.2.success_rate))
+            .map(|r| format!("s{}: {:.2}", r.seed, r.eval.success_rate))
             .collect();
         let method = results::method_label(
             &jobs

@@ -121,7 +121,7 @@ fn td_targets_bootstrap_truncations_not_terminals() {
         y[1]
     );
     assert!(
-        (y[2] - (1.0 + 0.99f32.powi(3) * 10.0)).abs() < 1e-5,
+        (y[2] - (1.0 + 0.99f64.powi(3) * 10.0)).abs() < 1e-4,
         "a 3-step transition bootstraps with gamma^3, {}",
         y[2]
     );

@@ -106,6 +106,44 @@ fn pick_and_lift_episodes_through_the_processes() {
 }
 
 #[test]
+fn the_learnable_profile_through_the_processes_keeps_whole_episodes() {
+    // Cartesian actions, expert starts, HER copies and 3-step windows (whose end flags
+    // reach back before the last step): replay still inserts every published episode
+    // whole, copies included.
+    let sets = [
+        "train.total_env_steps=600",
+        "train.eval_episodes=1",
+        "algo.min_replay=1",
+        "algo.n_step=3",
+        "replay.her_copies=1",
+        "curriculum.expert_start_share=0.5",
+        "replay.capacity=10000",
+    ];
+    let mut c = Cluster::start(
+        "learnable",
+        "configs/learnable/pick-and-lift/sac.toml",
+        &sets,
+        1,
+        &[],
+    );
+    all_ok(&mut c);
+    let (actor, replay, learner) = (
+        c.counters("actor-0"),
+        c.counters("replay"),
+        c.counters("learner"),
+    );
+    let env_steps = u(&actor, "env_steps");
+    assert_eq!(
+        u(&actor, "published"),
+        2 * env_steps,
+        "a copy per step: {actor}"
+    );
+    assert_eq!(u(&actor, "published"), u(&replay, "inserted"), "{replay}");
+    assert_eq!(u(&replay, "discarded"), 0, "{replay}");
+    assert!(u(&learner, "episodes") >= 6, "{learner}");
+}
+
+#[test]
 fn a_slow_replay_loses_nothing() {
     // Async mode: the actor never waits for the learner and floods the transitions
     // service; the replay consumer sleeps 3 ms per slice, so the 64-slice subscriber

@@ -425,3 +425,78 @@ fn ctrl_c_saves_a_train_local_run_and_it_resumes_exactly() {
     );
     std::fs::remove_dir_all(&runs).ok();
 }
+
+#[test]
+fn the_learnable_profile_resumes_exactly() {
+    // Pick-and-Lift with every stateful aid of the learnable profile: demonstrations
+    // (their sampling stream), observation normalization (its statistics), HER copies
+    // and 3-step windows, expert starts; a checkpoint every 2 episodes, all kept.
+    let runs = runs_dir("learnable");
+    let sets = [
+        "--set",
+        "replay.demo_episodes=3",
+        "--set",
+        "replay.demo_share=0.25",
+        "--set",
+        "algo.normalize_observations=true",
+        "--set",
+        "replay.her_copies=1",
+        "--set",
+        "algo.n_step=3",
+        "--set",
+        "curriculum.expert_start_share=0.5",
+        "--set",
+        "network.actor_hidden=[16, 16]",
+        "--set",
+        "network.critic_hidden=[16, 16]",
+        "--set",
+        "train.checkpoint_every=2",
+        "--set",
+        "train.keep_checkpoints=100",
+        "--set",
+        "train.total_env_steps=300",
+        "--set",
+        "algo.min_replay=1",
+    ];
+    let out = train_with(
+        &runs,
+        "full",
+        "configs/learnable/pick-and-lift/sac.toml",
+        &sets,
+    );
+    assert!(out.status.success(), "{}", texts(&out).1);
+    let full = runs.join("full");
+    let part = runs.join("part");
+    std::fs::create_dir_all(part.join("checkpoints")).unwrap();
+    for f in ["config.toml", "episodes.csv", "updates.csv", "eval.csv"] {
+        std::fs::copy(full.join(f), part.join(f)).unwrap();
+    }
+    let from = full.join("checkpoints/0000000002");
+    let to = part.join("checkpoints/0000000002");
+    std::fs::create_dir_all(&to).unwrap();
+    for f in ["learner.safetensors", "replay.bin", "resume.json"] {
+        std::fs::copy(from.join(f), to.join(f)).unwrap();
+    }
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(to.join("resume.json")).unwrap()).unwrap();
+    assert!(
+        state["demo_rng"].is_array(),
+        "the demonstrations' stream is saved"
+    );
+    std::fs::write(part.join("checkpoints/latest"), "0000000002").unwrap();
+    let out = resume(&part, &[]);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    tests::assert_same_files(
+        &part,
+        &full,
+        &[
+            "episodes.csv",
+            "updates.csv",
+            "eval.csv",
+            "checkpoint.safetensors",
+        ],
+        "the learnable profile resumed from episode 2 against the run that never stopped",
+    );
+    let episodes = std::fs::read_to_string(full.join("episodes.csv")).unwrap();
+    assert!(episodes.lines().count() > 3, "{episodes}");
+}

@@ -638,7 +638,11 @@ impl Scene {
             target: self.target_pos,
             cube_contacts,
             stick_contacts: stick_contacts.unwrap_or([false; 2]),
-            cube_in_target: self.touches(self.target, self.cube.1),
+            cube_in_target: cube_touches_target(
+                b[self.cube.0].translation(),
+                b[self.cube.0].rotation().to_array(),
+                self.target_pos,
+            ),
             stick_on_table: self.stick.is_some_and(|s| self.on_table(s.1)),
         }
     }
@@ -659,7 +663,9 @@ pub struct Facts {
     /// Touch sensor of each pad on the cube / on the stick.
     pub cube_contacts: [bool; 2],
     pub stick_contacts: [bool; 2],
-    /// The target's detection sensor reports the cube.
+    /// The target's detection sensor (a ball) touches the cube: computed from the poses
+    /// after the step (rapier's sensor report is one substep behind), so that the state
+    /// alone decides it (what hindsight relabelling needs).
     pub cube_in_target: bool,
     pub stick_on_table: bool,
 }
