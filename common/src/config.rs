@@ -1037,6 +1037,29 @@ mod tests {
             ("ebe.w_z=\"sometimes\"", "ebe.w_z", "\"auto\" or a number"),
             ("algo.method=\"ppo\"", "algo.method", "ebe_ac"),
             ("env.failure_penalty=-1", "env.failure_penalty", ">= 0"),
+            ("env.action_scale=0", "env.action_scale", "(0, 1]"),
+            ("env.success_scale=-1", "env.success_scale", ">= 0"),
+            ("env.reward_offset=inf", "env.reward_offset", "finite"),
+            (
+                "env.action_space=\"polar\"",
+                "env.action_space",
+                "cartesian",
+            ),
+            ("algo.n_step=0", "algo.n_step", "1..=100"),
+            ("algo.target_entropy=nan", "algo.target_entropy", "finite"),
+            ("replay.demo_share=1", "replay.demo_share", "[0, 1)"),
+            ("replay.demo_share=0.5", "replay.demo_episodes", ">= 1"),
+            ("replay.her_copies=17", "replay.her_copies", "0..=16"),
+            (
+                "curriculum.expert_start_share=[0.5, 1.5]",
+                "curriculum.expert_start_share",
+                "[0, 1]",
+            ),
+            (
+                "curriculum.expert_start_max_steps=0",
+                "curriculum.expert_start_max_steps",
+                ">= 1",
+            ),
         ] {
             let msg = Config::load(None, &[set.into()]).unwrap_err().to_string();
             assert!(msg.contains(key) && msg.contains(want), "{set}: {msg}");
@@ -1049,6 +1072,14 @@ mod tests {
         ] {
             let msg = Config::load(None, &[set.into()]).unwrap_err().to_string();
             assert!(msg.contains(key), "{set}: {msg}");
+        }
+        for sets in [
+            ["run.task=\"pendulum\"", "replay.her_copies=1"],
+            ["run.task=\"pendulum\"", "curriculum.expert_start_share=0.2"],
+        ] {
+            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            let msg = Config::load(None, &sets).unwrap_err().to_string();
+            assert!(msg.contains("pendulum"), "{sets:?}: {msg}");
         }
         let c = Config::load(None, &["ebe.w_z=0".into(), "ebe.epsilon=[0.1, 0.2]".into()]).unwrap();
         assert_eq!(c.ebe.w_z, TemperatureSetting::Fixed(0.0));

@@ -500,3 +500,63 @@ fn the_learnable_profile_resumes_exactly() {
     let episodes = std::fs::read_to_string(full.join("episodes.csv")).unwrap();
     assert!(episodes.lines().count() > 3, "{episodes}");
 }
+
+#[test]
+fn a_sweep_runs_configs_by_seeds_skips_finished_runs_and_refuses_bad_input() {
+    let out_dir = runs_dir("sweep");
+    let sweep = |extra: &[&str]| {
+        let mut c = bin("learner");
+        c.args([
+            "sweep",
+            "--config",
+            "configs/pendulum/sac.toml",
+            "--config",
+            "configs/pendulum/ebe_ac.toml",
+            "--seeds",
+            "1,2",
+            "--jobs",
+            "2",
+            "--eval-episodes",
+            "2",
+            "--set",
+            "train.total_env_steps=600",
+            "--set",
+            "train.eval_every=1",
+            "--set",
+            "algo.gradient_steps=5",
+            "--out",
+        ])
+        .arg(&out_dir)
+        .args(extra);
+        run(c, LIMIT)
+    };
+    let out = sweep(&[]);
+    let (table, log) = texts(&out);
+    assert!(out.status.success(), "{log}");
+    assert_eq!(log.matches("[sweep] start").count(), 4, "{log}");
+    for row in [
+        "| pendulum-sac | sac | 2 |",
+        "| pendulum-ebe_ac | ebe_ac(0.1) | 2 |",
+    ] {
+        assert!(table.contains(row), "{table}");
+    }
+    let csv = std::fs::read_to_string(out_dir.join("results.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5, "a row per run: {csv}");
+    for f in ["curves.png", "terms.png", "pendulum-sac-s2/final_eval.json"] {
+        assert!(out_dir.join(f).exists(), "{f}");
+    }
+    // Again: every run is finished, nothing starts.
+    let out = sweep(&[]);
+    let (_, log) = texts(&out);
+    assert!(
+        out.status.success() && !log.contains("[sweep] start"),
+        "{log}"
+    );
+    // Another config for the same runs, or a bad flag: exit 2, nothing started.
+    for bad in [&["--set", "algo.lr=0.1"][..], &["--jobs", "0"][..]] {
+        let out = sweep(bad);
+        let (_, log) = texts(&out);
+        assert_eq!(out.status.code(), Some(2), "{bad:?}: {log}");
+        assert!(!log.contains("[sweep] start"), "{log}");
+    }
+}
