@@ -550,10 +550,11 @@ impl Default for RuntimeConfig {
 /// A configuration that cannot be used; every variant names where the problem is.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{file}: cannot read: {source}")]
+    #[error("{file}: cannot read: {error}")]
     Read {
         file: PathBuf,
-        source: std::io::Error,
+        /// Shown in the message, not as a separate cause (it would be printed twice).
+        error: std::io::Error,
     },
     #[error("{file}: not valid TOML: {message}")]
     Syntax { file: PathBuf, message: String },
@@ -565,6 +566,28 @@ pub enum ConfigError {
         key: String,
         message: String,
     },
+}
+
+/// The longest run id: the run's service names (`ebe/<run id>/...`) and its directory
+/// must fit iceoryx2's name limits.
+pub const MAX_RUN_ID: usize = 64;
+
+/// Checks a run id (`runtime.run_id`, `--run-id`, a sweep's run names): a safe file and
+/// service name; `Err` says what is expected.
+pub fn check_run_id(id: &str) -> Result<(), String> {
+    let ok = !id.is_empty()
+        && id.len() <= MAX_RUN_ID
+        && !id.starts_with('.')
+        && id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c));
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "a name of 1..={MAX_RUN_ID} letters, digits, '-', '_' or '.', not starting with '.'"
+        ))
+    }
 }
 
 impl Config {
@@ -597,7 +620,12 @@ impl Config {
         config
             .validate()
             .map_err(|(key, message)| ConfigError::Invalid {
-                origin,
+                // A value given by --set is blamed on the --set, not on the file.
+                origin: if set_keys.iter().any(|k| k == key) {
+                    format!("--set {key}")
+                } else {
+                    origin
+                },
                 key: key.to_string(),
                 message,
             })?;
@@ -671,7 +699,17 @@ impl Config {
             "algo.lr",
             "a positive number",
         )?;
+        check(
+            self.replay.capacity >= 1,
+            "replay.capacity",
+            "an integer >= 1",
+        )?;
         check(a.batch_size >= 1, "algo.batch_size", "an integer >= 1")?;
+        check(
+            a.gradient_steps >= 1,
+            "algo.gradient_steps",
+            "an integer >= 1 (gradient steps at every episode end)",
+        )?;
         check(
             (1..=100).contains(&a.n_step),
             "algo.n_step",
@@ -700,11 +738,6 @@ impl Config {
             "algo.init_log_temperature",
             "a finite number",
         )?;
-        check(
-            self.replay.capacity >= 1,
-            "replay.capacity",
-            "an integer >= 1",
-        )?;
         let n = &self.network;
         let widths = |v: &Vec<usize>| !v.is_empty() && v.iter().all(|&w| (1..=4096).contains(&w));
         check(
@@ -729,9 +762,9 @@ impl Config {
             "a number in (0, 1) or a non-empty list of them",
         )?;
         check(
-            self.ebe.mi_weight.is_finite(),
+            self.ebe.mi_weight >= 0.0 && self.ebe.mi_weight.is_finite(),
             "ebe.mi_weight",
-            "a finite number",
+            "a number >= 0 (beta, the weight of the information bonus)",
         )?;
         if let TemperatureSetting::Fixed(w) = self.ebe.w_z {
             check(
@@ -825,12 +858,9 @@ impl Config {
             "runtime.actors",
             &format!("an integer in 1..={max_actors}"),
         )?;
-        let name_ok = |c: char| c.is_ascii_alphanumeric() || "-_.".contains(c);
-        check(
-            !r.run_id.is_empty() && r.run_id.chars().all(name_ok),
-            "runtime.run_id",
-            "a non-empty name of letters, digits, '-', '_' or '.'",
-        )?;
+        if let Err(want) = check_run_id(&r.run_id) {
+            return Err(("runtime.run_id", format!("expected {want}")));
+        }
         check(
             r.peer_timeout > 0.0 && r.peer_timeout.is_finite(),
             "runtime.peer_timeout",
@@ -870,9 +900,9 @@ fn read_table(file: &Path) -> Result<toml::Table, ConfigError> {
 }
 
 fn read_with_bases(file: &Path, depth: usize) -> Result<toml::Table, ConfigError> {
-    let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Read {
+    let text = std::fs::read_to_string(file).map_err(|error| ConfigError::Read {
         file: file.to_path_buf(),
-        source,
+        error,
     })?;
     let mut table = text
         .parse::<toml::Table>()
@@ -1068,6 +1098,11 @@ mod tests {
             ("runtime.actors=0", "runtime.actors"),
             ("runtime.actors=33", "runtime.actors"),
             ("runtime.run_id=\"a/b\"", "runtime.run_id"),
+            ("runtime.run_id=\"..\"", "runtime.run_id"),
+            ("runtime.run_id=\"a b\"", "runtime.run_id"),
+            ("algo.gradient_steps=0", "algo.gradient_steps"),
+            ("ebe.mi_weight=-1e30", "ebe.mi_weight"),
+            ("replay.capacity=0", "replay.capacity"),
             ("runtime.mode=\"fast\"", "runtime.mode"),
         ] {
             let msg = Config::load(None, &[set.into()]).unwrap_err().to_string();
@@ -1113,6 +1148,45 @@ mod tests {
         std::fs::write(&itself.0, format!("base = \"{own}\"\n")).unwrap();
         let msg = Config::load(Some(&itself.0), &[]).unwrap_err().to_string();
         assert!(msg.contains("base") && msg.contains("cycle"), "{msg}");
+    }
+
+    #[test]
+    fn run_ids_are_safe_names_of_bounded_length() {
+        for good in ["default", "lift-sac-s1", "a.b_c-1", &"x".repeat(MAX_RUN_ID)] {
+            assert!(check_run_id(good).is_ok(), "{good}");
+        }
+        for bad in [
+            "",
+            ".",
+            "..",
+            ".hidden",
+            "a/b",
+            "a b",
+            "ü",
+            &"x".repeat(MAX_RUN_ID + 1),
+        ] {
+            assert!(check_run_id(bad).is_err(), "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn a_bad_set_value_is_blamed_on_the_set_not_on_the_file() {
+        let f = write("[algo]\nlr = 0.001\n");
+        let msg = Config::load(Some(&f.0), &["algo.lr=-1".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(msg.starts_with("--set algo.lr: "), "{msg}");
+        let msg = Config::load(None, &["replay.capacity=0".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("replay.capacity") && !msg.contains("batch_size"),
+            "{msg}"
+        );
+        let msg = Config::load(Some(Path::new("/no/such.toml")), &[])
+            .unwrap_err()
+            .to_string();
+        assert_eq!(msg.matches("No such file").count(), 1, "{msg}");
     }
 
     #[test]

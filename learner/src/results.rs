@@ -40,12 +40,15 @@ pub struct RunData {
 impl RunData {
     pub fn load(dir: &Path) -> anyhow::Result<RunData> {
         let cfg = Config::load(Some(&dir.join("config.toml")), &[])?;
-        let episodes = read_csv(&dir.join("episodes.csv"))?;
-        anyhow::ensure!(
-            !episodes.is_empty(),
-            "{}: no episodes yet",
-            dir.join("episodes.csv").display()
-        );
+        let episodes = read_csv(&dir.join("episodes.csv"))
+            .map_err(|e| common::cli::BadInput(format!("{e:#}")))?;
+        if episodes.is_empty() {
+            return Err(common::cli::BadInput(format!(
+                "{}: no episodes yet: nothing to plot",
+                dir.join("episodes.csv").display()
+            ))
+            .into());
+        }
         let eval_path = dir.join("eval.csv");
         let eval = if eval_path.exists() {
             read_csv(&eval_path)?

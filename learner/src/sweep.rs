@@ -92,7 +92,14 @@ fn plan(a: &SweepArgs) -> anyhow::Result<Vec<Job>> {
                 toml::Value::String(out.clone())
             ));
             let resolved = Config::load(Some(config), &sets)?;
-            let dir = a.out.join(format!("{label}-s{seed}"));
+            let name = format!("{label}-s{seed}");
+            common::config::check_run_id(&name).map_err(|want| {
+                BadInput(format!(
+                    "--config {}: its run name {name:?} must be {want} (rename the file or its directory)",
+                    config.display()
+                ))
+            })?;
+            let dir = a.out.join(name);
             let state = match std::fs::read_to_string(dir.join("config.toml")) {
                 Err(_) => State::New,
                 Ok(text) if text != resolved.to_toml() => {

@@ -127,7 +127,11 @@ pub fn evaluate(
 /// A new run directory under `cfg.train.runs_dir`; refuses to reuse a non-empty one.
 pub fn create_run_dir(cfg: &Config, run_id: Option<&str>) -> anyhow::Result<PathBuf> {
     let id = match run_id {
-        Some(id) => id.to_string(),
+        Some(id) => {
+            common::config::check_run_id(id)
+                .map_err(|want| BadInput(format!("--run-id {id:?}: expected {want}")))?;
+            id.to_string()
+        }
         None => {
             let t = std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)

@@ -68,6 +68,9 @@ fn render_writes_pngs() {
         assert_eq!(&bytes[1..4], b"PNG", "{name} is a PNG");
         assert!(bytes.len() > 5_000, "{name} has content");
     }
+    let gif = std::fs::read(dir.join("pick-and-drag-episode.gif")).expect("the GIF");
+    assert_eq!(&gif[..6], b"GIF89a");
+    assert!(gif.len() > 20_000, "an animation of the episode");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -108,6 +111,14 @@ fn bad_input_exits_2_with_file_key_and_expectation() {
         &["--config", "/no/such/file.toml"],
         &["/no/such/file.toml", "cannot read"],
     );
+    let mut c = bin("actor");
+    c.args(["expert", "--config", "/no/such/file.toml"]);
+    let stderr = texts(&run(c, LIMIT)).1;
+    assert_eq!(
+        stderr.matches("No such file").count(),
+        1,
+        "said once: {stderr}"
+    );
     rejected(
         &["--set", "env.control_dt=-1"],
         &["env.control_dt", "positive"],
@@ -119,26 +130,25 @@ fn bad_input_exits_2_with_file_key_and_expectation() {
 
 #[test]
 fn shipped_configs_load() {
-    let root = tests::workspace_root().join("configs");
-    let mut n = 0;
-    for task in std::fs::read_dir(&root).unwrap() {
-        let task = task.unwrap().path();
-        if !task.is_dir() {
-            continue;
-        }
-        for f in std::fs::read_dir(&task).unwrap() {
+    // Every config below configs/ (the paper's, the learnable profile's, Pendulum's).
+    fn check(dir: &std::path::Path, n: &mut u32) {
+        for f in std::fs::read_dir(dir).unwrap() {
             let f = f.unwrap().path();
-            if f.extension().is_some_and(|e| e == "toml") {
+            if f.is_dir() {
+                check(&f, n);
+            } else if f.extension().is_some_and(|e| e == "toml") && !f.ends_with("iceoryx2.toml") {
                 let mut c = bin("actor");
                 c.args(["bench-env", "--steps", "1", "--json", "--config"])
                     .arg(&f);
                 let out = run(c, LIMIT);
                 assert!(out.status.success(), "{}: {}", f.display(), texts(&out).1);
-                n += 1;
+                *n += 1;
             }
         }
     }
-    assert!(n >= 2, "found {n} configs");
+    let mut n = 0;
+    check(&tests::workspace_root().join("configs"), &mut n);
+    assert!(n >= 36, "found {n} configs");
 }
 
 #[test]
@@ -170,6 +180,8 @@ fn the_launcher_refuses_bad_input_before_starting_anything() {
         (vec!["0"], "runtime.actors"),
         (vec!["1", "--set", "ebe.epsilon=2"], "ebe.epsilon"),
         (vec!["1", "--bogus"], "--bogus"),
+        (vec!["1", "--run-id", ".."], "runtime.run_id"),
+        (vec!["1", "--run-id", "a/b"], "runtime.run_id"),
         (vec!["--resume", "/no/such/run"], "config.toml"),
         (
             vec!["--resume", unfinished, "--config", "x.toml"],

@@ -141,6 +141,9 @@ fn the_learnable_profile_through_the_processes_keeps_whole_episodes() {
     assert_eq!(u(&actor, "published"), u(&replay, "inserted"), "{replay}");
     assert_eq!(u(&replay, "discarded"), 0, "{replay}");
     assert!(u(&learner, "episodes") >= 6, "{learner}");
+    // Log files get plain text, no terminal colour codes.
+    let log = std::fs::read_to_string(c.run_dir.join("logs/learner.log")).unwrap();
+    assert!(log.contains("INFO") && !log.contains('\x1b'), "{log}");
 }
 
 #[test]

@@ -118,6 +118,37 @@ fn bad_learner_input_exits_2() {
         assert!(stderr.contains(needle), "{set}: {stderr}");
         assert!(!runs.join("bad").exists(), "{set}: nothing was started");
     }
+    // Run ids: one rule (safe names, at most 64 characters) for every binary.
+    let long = "x".repeat(65);
+    for id in ["..", ".", "a/b", "a b", long.as_str()] {
+        let out = train(&runs, id, &[]);
+        let (_, stderr) = texts(&out);
+        assert_eq!(out.status.code(), Some(2), "{id:?}: {stderr}");
+        assert!(stderr.contains("--run-id"), "{id:?}: {stderr}");
+    }
+    assert!(
+        std::fs::read_dir(&runs).map_or(true, |mut d| d.next().is_none()),
+        "nothing was written under {}",
+        runs.display()
+    );
+    // A plot of a run without episodes, and a bad --set value: exit 2 naming them.
+    std::fs::create_dir_all(runs.join("empty")).unwrap();
+    std::fs::copy(
+        tests::workspace_root().join("configs/pendulum/sac.toml"),
+        runs.join("empty/config.toml"),
+    )
+    .unwrap();
+    std::fs::write(runs.join("empty/episodes.csv"), "actor,episode\n").unwrap();
+    let mut c = bin("learner");
+    c.args(["plot", "--out"])
+        .arg(runs.join("plots"))
+        .arg(runs.join("empty"));
+    let out = run(c, LIMIT);
+    assert_eq!(out.status.code(), Some(2), "{}", texts(&out).1);
+    assert!(texts(&out).1.contains("no episodes"), "{}", texts(&out).1);
+    let out = train(&runs, "set", &["--set", "algo.lr=-1"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(texts(&out).1.contains("--set algo.lr"), "{}", texts(&out).1);
     let mut c = bin("learner");
     c.args(["eval", "--checkpoint", "/no/such/checkpoint.safetensors"]);
     let out = run(c, LIMIT);
