@@ -34,10 +34,23 @@ pub fn load_font() -> anyhow::Result<()> {
     .map_err(|e| anyhow::anyhow!(e))
 }
 
-/// Rows of a CSV file as column -> value maps.
+/// Rows of a CSV file as column -> value maps; `X.csv` may also be stored as `X.csv.gz`
+/// (as committed results are).
 pub fn read_csv(path: &Path) -> anyhow::Result<Vec<BTreeMap<String, String>>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let gz = path.with_extension("csv.gz");
+    let text = if !path.exists() && gz.exists() {
+        let mut text = String::new();
+        std::io::Read::read_to_string(
+            &mut flate2::read::GzDecoder::new(
+                std::fs::File::open(&gz).with_context(|| format!("reading {}", gz.display()))?,
+            ),
+            &mut text,
+        )
+        .with_context(|| format!("reading {}", gz.display()))?;
+        text
+    } else {
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?
+    };
     let mut lines = text.lines();
     let header: Vec<&str> = lines
         .next()

@@ -50,7 +50,7 @@ impl RunData {
             .into());
         }
         let eval_path = dir.join("eval.csv");
-        let eval = if eval_path.exists() {
+        let eval = if eval_path.exists() || eval_path.with_extension("csv.gz").exists() {
             read_csv(&eval_path)?
         } else {
             Vec::new()

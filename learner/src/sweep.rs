@@ -129,11 +129,21 @@ fn plan(a: &SweepArgs) -> anyhow::Result<Vec<Job>> {
     Ok(jobs)
 }
 
+/// This learner binary's path. A binary rebuilt while the sweep runs leaves the running
+/// one unlinked (Linux then names it `... (deleted)`): the jobs start from the new one.
+fn learner_binary() -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe().context("finding the learner binary")?;
+    let text = exe.to_string_lossy();
+    Ok(match text.strip_suffix(" (deleted)") {
+        Some(path) if Path::new(path).exists() => PathBuf::from(path),
+        _ => exe,
+    })
+}
+
 /// Starts `job` as a child `learner train-local` (a new run or `--resume`), its output
 /// appended to `<run dir>.log`.
 fn start(job: &Job) -> anyhow::Result<Child> {
-    let exe = std::env::current_exe().context("finding the learner binary")?;
-    let mut cmd = Command::new(exe);
+    let mut cmd = Command::new(learner_binary()?);
     cmd.arg("train-local");
     match job.state {
         State::Resume => {
@@ -199,7 +209,18 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<PathBuf> {
     while !(queue.is_empty() && running.is_empty()) {
         while running.len() < a.jobs && !stop.load(Ordering::Relaxed) {
             let Some(i) = queue.pop_front() else { break };
-            let child = start(&jobs[i])?;
+            let child = match start(&jobs[i]) {
+                Ok(child) => child,
+                Err(e) => {
+                    // Stop the running jobs the way a signal would (they save), then fail.
+                    for (_, child, _) in &mut running {
+                        // SAFETY: kill(2) on the pid of a child this process started.
+                        unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+                        let _ = child.wait();
+                    }
+                    return Err(e.context(format!("starting {}", jobs[i].dir.display())));
+                }
+            };
             eprintln!(
                 "[sweep] start {} ({})",
                 jobs[i].dir.display(),
