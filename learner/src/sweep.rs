@@ -110,7 +110,8 @@ fn plan(a: &SweepArgs) -> anyhow::Result<Vec<Job>> {
                     ))
                     .into())
                 }
-                Ok(_) if dir.join("report.json").exists() => State::Done,
+                // A stopped run writes its report too: finished means all its env steps.
+                Ok(_) if env_steps_done(&dir) >= resolved.train.total_env_steps => State::Done,
                 Ok(_) if dir.join("checkpoints").join("latest").exists() => State::Resume,
                 // Stopped before its first checkpoint: nothing to go on from.
                 Ok(_) => State::New,
@@ -173,6 +174,15 @@ fn start(job: &Job) -> anyhow::Result<Child> {
         .stdin(Stdio::null());
     cmd.env("NO_COLOR", "1");
     cmd.spawn().context("starting learner train-local")
+}
+
+/// The env steps a run's report says it has (0 without a report).
+fn env_steps_done(dir: &Path) -> u64 {
+    std::fs::read_to_string(dir.join("report.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v["env_steps"].as_u64())
+        .unwrap_or(0)
 }
 
 /// The progress of a running job, from its progress.json.

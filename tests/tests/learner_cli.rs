@@ -583,6 +583,17 @@ fn a_sweep_runs_configs_by_seeds_skips_finished_runs_and_refuses_bad_input() {
         out.status.success() && !log.contains("[sweep] start"),
         "{log}"
     );
+    // A run stopped early (its report short of the total, as Ctrl-C leaves it) resumes.
+    let report = out_dir.join("pendulum-sac-s1/report.json");
+    let mut r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    r["env_steps"] = serde_json::json!(200);
+    std::fs::write(&report, r.to_string()).unwrap();
+    let out = sweep(&[]);
+    let (_, log) = texts(&out);
+    assert!(out.status.success(), "{log}");
+    assert_eq!(log.matches("[sweep] start").count(), 1, "{log}");
+    assert!(log.contains("pendulum-sac-s1 (resume)"), "{log}");
     // Another config for the same runs, or a bad flag: exit 2, nothing started.
     for bad in [&["--set", "algo.lr=0.1"][..], &["--jobs", "0"][..]] {
         let out = sweep(bad);
