@@ -332,11 +332,16 @@ fn held_out_eval(job: &Job, episodes: u32) -> anyhow::Result<crate::train_local:
     Ok(r)
 }
 
+/// The run's whole wall time (across resumes) from its report.
 fn wall_seconds(dir: &Path) -> f64 {
     std::fs::read_to_string(dir.join("report.json"))
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|v| v["wall_seconds"].as_f64())
+        .and_then(|v| {
+            v["run_wall_seconds"]
+                .as_f64()
+                .or(v["wall_seconds"].as_f64())
+        })
         .unwrap_or(f64::NAN)
 }
 

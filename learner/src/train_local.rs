@@ -44,6 +44,9 @@ pub struct TrainReport {
     pub env_steps: u64,
     pub learner_steps: u64,
     pub wall_seconds: f64,
+    /// The whole run's wall time: this process's, plus what its checkpoint had taken to
+    /// reach (a resumed run counts as if it had never stopped).
+    pub run_wall_seconds: f64,
     pub learner_seconds: f64,
     /// Mean return and success rate of the last 20 training episodes.
     pub recent_return: f64,
@@ -241,6 +244,8 @@ pub struct Trainer {
     recent: std::collections::VecDeque<(f64, bool)>,
     batch: Vec<Transition>,
     start: Instant,
+    /// Wall time of the run before this process (a resumed run: up to its checkpoint).
+    wall_before: f64,
     learner_time: f64,
     last_progress: Instant,
     /// Where this process started (a resumed run: the checkpoint's counters).
@@ -281,6 +286,9 @@ pub struct ResumeState {
     /// The demonstrations' sampling stream, if the run has demonstrations.
     #[serde(default)]
     pub demo_rng: Option<[u64; 6]>,
+    /// Wall time of the run up to the checkpoint, s.
+    #[serde(default)]
+    pub wall_s: f64,
 }
 
 /// What `progress.json` in a run directory says (rewritten about once a second), for
@@ -420,6 +428,7 @@ impl Trainer {
         t.started = checkpoint.counters;
         t.recent = checkpoint.state.recent.iter().copied().collect();
         t.skipped_blocks = checkpoint.state.skipped_blocks;
+        t.wall_before = checkpoint.state.wall_s;
         t.last_checkpoint = t.counters.episodes;
         record_config(cfg, run_dir)?;
         Ok(t)
@@ -448,6 +457,7 @@ impl Trainer {
             recent: Default::default(),
             batch: Vec::with_capacity(cfg.algo.batch_size),
             start: Instant::now(),
+            wall_before: 0.0,
             learner_time: 0.0,
             last_progress: Instant::now(),
             started: Counters::default(),
@@ -515,6 +525,7 @@ impl Trainer {
             skipped_blocks: self.skipped_blocks,
             runtime,
             demo_rng: self.demos.as_ref().map(|d| d.rng().state()),
+            wall_s: self.wall_before + self.start.elapsed().as_secs_f64(),
         };
         let tmp = dir.join("resume.json.tmp");
         std::fs::write(&tmp, serde_json::to_string_pretty(&state)?)?;
@@ -780,6 +791,7 @@ impl Trainer {
             env_steps: c.env_steps,
             learner_steps: c.learner_steps,
             wall_seconds: self.start.elapsed().as_secs_f64(),
+            run_wall_seconds: self.wall_before + self.start.elapsed().as_secs_f64(),
             learner_seconds: self.learner_time,
             recent_return,
             recent_success,
