@@ -9,10 +9,11 @@
 #
 # Usage: deploy/local.sh [N] [--config FILE] [--set section.key=value ...] [--run-id ID]
 #        deploy/local.sh [N] --resume runs/<id> [--set section.key=value ...]
-#   N actors (default 1; on resume, the run's); default config
-#   configs/learnable/pick-and-lift/ebe_ac.toml (the learnable profile); a new run is shortened to 50,000 env steps (override
-#   with --set train.total_env_steps=...). --resume goes on with a stopped run from its latest
-#   checkpoint (its config.toml plus any --set, e.g. a larger train.total_env_steps).
+#   N actors (default 1; on resume, the run's); without --config the learnable profile's
+#   configs/learnable/pick-and-lift/ebe_ac.toml, shortened to 50,000 env steps (override
+#   with --set train.total_env_steps=...); a --config runs as it says. --resume goes on
+#   with a stopped run from its latest checkpoint (its config.toml plus any --set, e.g. a
+#   larger train.total_env_steps). A new run never reuses an existing run directory.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 actors=
@@ -24,13 +25,16 @@ if [[ $# -gt 0 && $1 =~ ^[0-9]+$ ]]; then
   actors=$1
   shift
 fi
+bad() { echo "deploy/local.sh: $*" >&2; exit 2; }
+# The value after a flag, or exit 2 naming the flag and what it needs.
+value() { [[ $# -ge 3 && -n $3 ]] || bad "$1 needs $2 (see --help)"; }
 while [[ $# -gt 0 ]]; do
   case $1 in
-    --config) config=${2:?--config needs a file}; shift 2 ;;
-    --set) sets+=(--set "${2:?--set needs KEY=VALUE}"); shift 2 ;;
-    --run-id) run_id=${2:?--run-id needs a name}; shift 2 ;;
-    --resume) resume=${2:?--resume needs a run directory}; shift 2 ;;
-    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+    --config) value "$1" "a file" "${2:-}"; config=$2; shift 2 ;;
+    --set) value "$1" "KEY=VALUE" "${2:-}"; sets+=(--set "$2"); shift 2 ;;
+    --run-id) value "$1" "a name" "${2:-}"; run_id=$2; shift 2 ;;
+    --resume) value "$1" "a run directory" "${2:-}"; resume=$2; shift 2 ;;
+    -h|--help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;;
     *) echo "deploy/local.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -48,8 +52,11 @@ if [[ -n $resume ]]; then
   run_id=$(basename "$resume")
   runs=$(dirname "$resume")
 else
-  config=${config:-$root/configs/learnable/pick-and-lift/ebe_ac.toml}
-  sets=(--set train.total_env_steps=50000 "${sets[@]}")
+  if [[ -z $config ]]; then
+    config=$root/configs/learnable/pick-and-lift/ebe_ac.toml
+    echo "no --config: $config, shortened to 50,000 env steps (--set train.total_env_steps=... for more)" >&2
+    sets=(--set train.total_env_steps=50000 "${sets[@]}")
+  fi
   name=$(basename "$(dirname "$config")")-$(basename "$config" .toml)
   run_id=${run_id:-$name-$(date +%Y%m%d-%H%M%S)}
   runs=$root/runs
@@ -59,11 +66,15 @@ fi
 "$root/deploy/bootstrap.sh"
 bin=$root/target/release
 run_dir=$runs/$run_id
+[[ -e $runs && ! -d $runs ]] && bad "$runs: exists and is not a directory (runs go there)"
 common=(--config "$config" "${sets[@]}"
   --set "runtime.run_id=\"$run_id\"" --set "runtime.iceoryx2_config=\"$root/configs/iceoryx2.toml\""
   --set "train.runs_dir=\"$runs\"")
 # Bad input stops here with exit code 2: nothing started, nothing written.
 "$bin/learner" check "${common[@]}" > /dev/null
+if [[ -z $resume && -e $run_dir/config.toml ]]; then
+  bad "$run_dir: a run with this id exists: choose another --run-id, or go on with it: --resume $run_dir"
+fi
 # The process generation each actor goes on with (0 for a new run).
 if [[ -n $resume ]]; then
   mapfile -t first_gens < <("$bin/learner" resume-check "$run_dir" "${sets[@]}")

@@ -148,7 +148,15 @@ pub fn create_run_dir(cfg: &Config, run_id: Option<&str>) -> anyhow::Result<Path
             )
         }
     };
-    let dir = Path::new(&cfg.train.runs_dir).join(id);
+    let runs = Path::new(&cfg.train.runs_dir);
+    if runs.exists() && !runs.is_dir() {
+        return Err(BadInput(format!(
+            "train.runs_dir {}: exists and is not a directory",
+            runs.display()
+        ))
+        .into());
+    }
+    let dir = runs.join(id);
     // A launcher may have made the directory for the processes' logs; a run is there once
     // it has a config.
     if dir.join("config.toml").exists() {
@@ -158,7 +166,13 @@ pub fn create_run_dir(cfg: &Config, run_id: Option<&str>) -> anyhow::Result<Path
         ))
         .into());
     }
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    std::fs::create_dir_all(&dir).map_err(|e| {
+        BadInput(format!(
+            "train.runs_dir {}: cannot create the run directory {}: {e}",
+            runs.display(),
+            dir.display()
+        ))
+    })?;
     std::fs::write(dir.join("config.toml"), cfg.to_toml())?;
     Ok(dir)
 }

@@ -176,12 +176,32 @@ fn the_launcher_refuses_bad_input_before_starting_anything() {
     )
     .unwrap();
     let unfinished = unfinished.to_str().unwrap();
+    // A run id whose directory exists: a new launch must not touch it.
+    let existing = tests::unique("existing");
+    let existing_dir = root.join("runs").join(&existing);
+    std::fs::create_dir_all(existing_dir.join("counters")).unwrap();
+    std::fs::copy(
+        root.join("configs/pendulum/sac.toml"),
+        existing_dir.join("config.toml"),
+    )
+    .unwrap();
+    std::fs::write(
+        existing_dir.join("counters/actor-0.json"),
+        "{\"episodes\":7}",
+    )
+    .unwrap();
     for (args, needle) in [
         (vec!["0"], "runtime.actors"),
         (vec!["1", "--set", "ebe.epsilon=2"], "ebe.epsilon"),
         (vec!["1", "--bogus"], "--bogus"),
         (vec!["1", "--run-id", ".."], "runtime.run_id"),
         (vec!["1", "--run-id", "a/b"], "runtime.run_id"),
+        (vec!["1", "--config"], "--config needs a file"),
+        (vec!["1", "--set"], "--set needs KEY=VALUE"),
+        (
+            vec!["1", "--run-id", existing.as_str()],
+            "a run with this id exists",
+        ),
         (vec!["--resume", "/no/such/run"], "config.toml"),
         (
             vec!["--resume", unfinished, "--config", "x.toml"],
@@ -205,5 +225,12 @@ fn the_launcher_refuses_bad_input_before_starting_anything() {
         !std::path::Path::new(unfinished).join("logs").exists(),
         "nothing written"
     );
+    assert_eq!(
+        std::fs::read_to_string(existing_dir.join("counters/actor-0.json")).unwrap(),
+        "{\"episodes\":7}",
+        "the existing run is untouched"
+    );
+    assert!(!existing_dir.join("logs").exists());
+    std::fs::remove_dir_all(&existing_dir).ok();
     std::fs::remove_dir_all(unfinished).ok();
 }

@@ -146,6 +146,19 @@ fn bad_learner_input_exits_2() {
     let out = run(c, LIMIT);
     assert_eq!(out.status.code(), Some(2), "{}", texts(&out).1);
     assert!(texts(&out).1.contains("no episodes"), "{}", texts(&out).1);
+    // train.runs_dir that is a file, or cannot be written: exit 2 naming it.
+    let file = runs.join("a-file");
+    std::fs::write(&file, "").unwrap();
+    let out = train(&file, "r", &[]);
+    assert_eq!(out.status.code(), Some(2), "{}", texts(&out).1);
+    assert!(
+        texts(&out).1.contains("train.runs_dir"),
+        "{}",
+        texts(&out).1
+    );
+    let out = train(std::path::Path::new("/proc/no-runs-here"), "r", &[]);
+    assert_eq!(out.status.code(), Some(2), "{}", texts(&out).1);
+    assert!(texts(&out).1.contains("cannot create"), "{}", texts(&out).1);
     let out = train(&runs, "set", &["--set", "algo.lr=-1"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(texts(&out).1.contains("--set algo.lr"), "{}", texts(&out).1);
