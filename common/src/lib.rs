@@ -10,6 +10,7 @@ pub mod config;
 pub mod ipc;
 pub mod policy;
 pub mod rng;
+pub mod run_lock;
 pub mod seeds;
 pub mod telemetry;
 pub mod transition;

@@ -127,7 +127,8 @@ pub fn evaluate(
     Ok(r)
 }
 
-/// A new run directory under `cfg.train.runs_dir`; refuses to reuse a non-empty one.
+/// A new run directory under `cfg.train.runs_dir`, owned by this process
+/// (`common::run_lock`); refuses to reuse a non-empty one.
 pub fn create_run_dir(cfg: &Config, run_id: Option<&str>) -> anyhow::Result<PathBuf> {
     let id = match run_id {
         Some(id) => {
@@ -173,6 +174,7 @@ pub fn create_run_dir(cfg: &Config, run_id: Option<&str>) -> anyhow::Result<Path
             dir.display()
         ))
     })?;
+    common::run_lock::lock(&dir)?;
     std::fs::write(dir.join("config.toml"), cfg.to_toml())?;
     Ok(dir)
 }
@@ -427,6 +429,8 @@ impl Trainer {
         run_dir: &Path,
         checkpoint: LatestCheckpoint,
     ) -> anyhow::Result<Self> {
+        // Nothing of a run another process still writes is touched.
+        common::run_lock::lock(run_dir)?;
         tch::set_num_threads(cfg.train.threads as i32);
         let (episodes, updates, eval) = checkpoint.csvs;
         let csvs = (

@@ -363,3 +363,82 @@ fn a_run_of_two_actors_resumes_and_reaches_its_end() {
         .all(|(i, &s)| s == 200 * (i as u64 + 1)));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_live_run_has_one_owner_and_is_left_unharmed() {
+    // Issue: resuming a run that was still going rewrote its CSVs under the live learner;
+    // launching its id again let the second launch's actor join the first run.
+    let id = unique("owned");
+    let sets = [
+        "train.total_env_steps=1000000",
+        "algo.gradient_steps=20",
+        "train.eval_episodes=1",
+        "train.checkpoint_every=5",
+    ];
+    let mut child = await_first_checkpoint(launch(&id, &sets), &id);
+    let dir = run_dir(&id);
+    let mut expect_refused = |out: std::process::Output, what: &str, says: &str| {
+        let (_, stderr) = texts(&out);
+        if out.status.code() != Some(2) || !stderr.contains(says) {
+            kill_run(&mut child, &id);
+            panic!(
+                "{what}: expected exit 2, {says:?}: {:?}\n{stderr}",
+                out.status.code()
+            );
+        }
+    };
+    let minute = Duration::from_secs(60);
+    let resume = launcher(&["--resume", dir.to_str().unwrap()], &[]);
+    expect_refused(
+        tests::wait_with_watchdog(resume, minute),
+        "a resume of the live run",
+        "in use",
+    );
+    let again = [
+        "1",
+        "--config",
+        "configs/pendulum/sac.toml",
+        "--run-id",
+        &id,
+    ];
+    expect_refused(
+        tests::wait_with_watchdog(launcher(&again, &sets), minute),
+        "the same run id again",
+        "exists",
+    );
+    let mut local = tests::bin("learner");
+    local.args(["train-local", "--resume", dir.to_str().unwrap()]);
+    expect_refused(
+        tests::run(local, minute),
+        "train-local --resume of the live run",
+        "in use",
+    );
+
+    // Ctrl-C: the run saves as it stands, with every episode in its CSV, its own only.
+    let _ = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+    let (code, _, stderr) = finish(child, &id);
+    assert_eq!(code, Some(130), "{stderr}");
+    let report = json(dir.join("report.json"));
+    let episodes = report["episodes"].as_u64().unwrap();
+    let rows = std::fs::read_to_string(dir.join("episodes.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    assert_eq!(rows as u64, episodes, "episodes.csv is whole: {report}");
+    let learner = json(dir.join("counters/learner.json"));
+    assert_eq!(
+        learner["per_actor_episodes"],
+        serde_json::json!([episodes]),
+        "no other launch's actor joined: {learner}"
+    );
+    // The owners are gone, and their lock with them: the run goes on when asked.
+    let steps = report["env_steps"].as_u64().unwrap();
+    let more = format!("train.total_env_steps={}", steps + 400);
+    let child = launcher(&["--resume", dir.to_str().unwrap()], &[&more]);
+    let (code, _, stderr) = finish(child, &id);
+    assert_eq!(code, Some(0), "{stderr}");
+    std::fs::remove_dir_all(&dir).ok();
+}
