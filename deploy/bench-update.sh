@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # The learner's update benchmark side by side with its anchor, in the same run:
 # `learner bench-update` (tch, 1 thread, batch 256, Pick-and-Lift shapes) for SAC, EBE-AC
-# and DIAYN, and ../shared/anchors/sac_update_pytorch.py (PyTorch eager, same shapes, same
+# and DIAYN, and deploy/pytorch_sac_update.py (PyTorch eager, same shapes, same
 # torch 2.13.0). Prints one JSON object: times and the ratios ours / PyTorch.
 #
-# The anchor needs the full torch wheel (its Python package imports cuDNN and the rest),
+# The reference needs the full torch wheel (its Python package imports cuDNN and the rest),
 # so a second venv is created under $EBE_CACHE on first use (~4.7 GB, ~2 min).
 # Usage: deploy/bench-update.sh [--steps N]
 set -euo pipefail
@@ -13,8 +13,7 @@ steps=1000
 [[ ${1:-} == --steps ]] && steps=${2:?--steps needs a number}
 cache=${EBE_CACHE:-$HOME/.cache/ebe-ac}
 full=$cache/torch-full-2.13.0
-anchor=${ANCHOR:-$root/../shared/anchors/sac_update_pytorch.py}
-[ -f "$anchor" ] || { echo "anchor not found: $anchor" >&2; exit 2; }
+anchor=$root/deploy/pytorch_sac_update.py
 
 "$root/deploy/bootstrap.sh" >&2
 if [ ! -f "$full/.complete" ]; then

@@ -4,7 +4,7 @@
 #
 # libtorch for tch 0.26 is PyTorch 2.13.0. No libtorch archive can be downloaded here, so
 # it comes from the PyPI wheel: `torch --no-deps` plus the two small CUDA runtime wheels
-# its CPU library links (see ../shared/spec/tch-notes.md), 1.2 GB, in a venv cached under
+# its CPU library links (docs/runtime.md, libtorch), 1.2 GB, in a venv cached under
 # $EBE_CACHE (default ~/.cache/ebe-ac) and linked into the project as .libtorch, which
 # .cargo/config.toml hands to torch-sys. Binaries carry an rpath to it: nobody sets
 # LIBTORCH or LD_LIBRARY_PATH.

@@ -159,7 +159,7 @@ impl Default for EnvConfig {
     }
 }
 
-/// The learning methods (`../shared/spec/algorithms.md`).
+/// The learning methods (`docs/algorithms.md`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 #[value(rename_all = "snake_case")]

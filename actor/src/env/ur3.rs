@@ -1,5 +1,5 @@
 //! Pick-and-Lift and Pick-and-Drag: a UR3 with a two-finger gripper on a table, simulated
-//! with rapier3d (`../shared/spec/environments.md`, appendix C-E of the paper).
+//! with rapier3d (`docs/environments.md`, appendix C-E of the paper).
 //!
 //! The arm and the fingers are one rapier multibody (reduced coordinates; impulse joints
 //! sag under this chain, `rapier-notes.md`). Each arm joint follows the commanded velocity

@@ -1,4 +1,4 @@
-//! EBE-AC (`../shared/spec/algorithms.md`): two SAC agents trained off-policy from one
+//! EBE-AC (`docs/algorithms.md`): two SAC agents trained off-policy from one
 //! replay buffer.
 //!   pi_s(a | s)    -- plain SAC with temperature w_s; the deployed, evaluated policy.
 //!   pi_z(a | s, z) -- explores with the information bonus i(s, a) under an entropy bound.
