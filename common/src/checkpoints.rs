@@ -3,9 +3,19 @@
 //! `checkpoints/latest`, which names the newest complete one. A checkpoint only becomes
 //! `latest` once all its files are written, so a crash mid-checkpoint leaves the previous
 //! one in force.
+//!
+//! Each checkpoint records the SHA-256 of its files in `SHA256SUMS` (the format of
+//! `sha256sum`, so `sha256sum -c` checks it too), and a run's final
+//! `checkpoint.safetensors` has its `checkpoint.safetensors.sha256`: a file that changed
+//! after it was written is refused on resume and on evaluation.
 
 use crate::cli::BadInput;
+use sha2::{Digest, Sha256};
+use std::io::Read;
 use std::path::{Path, PathBuf};
+
+/// The checksum list of a full checkpoint directory.
+pub const SUMS: &str = "SHA256SUMS";
 
 /// The directory of the checkpoint taken after `episodes` episodes.
 pub fn dir(run_dir: &Path, episodes: u64) -> PathBuf {
@@ -55,9 +65,94 @@ pub fn commit(run_dir: &Path, episodes: u64, keep: usize) -> std::io::Result<()>
     Ok(())
 }
 
+/// The SHA-256 of the file at `path`, in hex.
+pub fn sha256(path: &Path) -> std::io::Result<String> {
+    let mut file = std::fs::File::open(path)?;
+    let mut hash = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = file.read(&mut buf)?;
+        if n == 0 {
+            break;
+        }
+        hash.update(&buf[..n]);
+    }
+    Ok(hash.finalize().iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// Writes the checksum list `list` of `files` (names relative to the list's directory),
+/// atomically.
+pub fn write_sums(list: &Path, files: &[&str]) -> std::io::Result<()> {
+    let dir = list.parent().unwrap_or(Path::new("."));
+    let mut text = String::new();
+    for name in files {
+        text += &format!("{}  {name}\n", sha256(&dir.join(name))?);
+    }
+    let tmp = list.with_extension("tmp");
+    std::fs::write(&tmp, text)?;
+    std::fs::rename(&tmp, list)
+}
+
+/// Checks every file named in the checksum list `list`; `Ok(false)` if there is no list
+/// (written before checksums were recorded), bad input naming the file that is missing
+/// or has changed.
+pub fn verify_sums(list: &Path) -> Result<bool, BadInput> {
+    let text = match std::fs::read_to_string(list) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(false),
+        Err(e) => return Err(BadInput(format!("{}: {e}", list.display()))),
+    };
+    let dir = list.parent().unwrap_or(Path::new("."));
+    for line in text.lines() {
+        let (want, name) = line.split_once("  ").ok_or_else(|| {
+            BadInput(format!(
+                "{}: expected `<sha256>  <file>` lines, found {line:?}",
+                list.display()
+            ))
+        })?;
+        let path = dir.join(name);
+        let got = sha256(&path).map_err(|e| BadInput(format!("{}: {e}", path.display())))?;
+        if got != want {
+            return Err(BadInput(format!(
+                "{}: checksum mismatch (the file changed after it was written; {} records {want}, the file has {got})",
+                path.display(),
+                list.display()
+            )));
+        }
+    }
+    Ok(true)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_changed_or_missing_file_fails_its_checksum() {
+        let dir = std::env::temp_dir().join(format!("sums-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let list = dir.join(SUMS);
+        assert!(!verify_sums(&list).unwrap(), "no list: nothing recorded");
+        std::fs::write(dir.join("a.bin"), vec![7u8; 3000]).unwrap();
+        std::fs::write(dir.join("b.json"), "{}").unwrap();
+        write_sums(&list, &["a.bin", "b.json"]).unwrap();
+        assert!(verify_sums(&list).unwrap());
+        let mut bytes = std::fs::read(dir.join("a.bin")).unwrap();
+        bytes[1234] ^= 1;
+        std::fs::write(dir.join("a.bin"), bytes).unwrap();
+        let err = verify_sums(&list).unwrap_err().0;
+        assert!(
+            err.contains("a.bin") && err.contains("checksum mismatch"),
+            "{err}"
+        );
+        std::fs::remove_file(dir.join("a.bin")).unwrap();
+        assert!(verify_sums(&list).unwrap_err().0.contains("a.bin"));
+        assert_eq!(
+            sha256(&dir.join("b.json")).unwrap(),
+            "44136fa355b3678a1146ad16f7e8649e94fb4fc21fe77e8310c060f61caaff8a"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn latest_names_the_newest_and_old_ones_go() {

@@ -382,6 +382,9 @@ impl Trainer {
     pub fn read_checkpoint(cfg: &Config, run_dir: &Path) -> anyhow::Result<LatestCheckpoint> {
         let bad = |e: anyhow::Error| BadInput(format!("{e:#}"));
         let dir = checkpoints::latest(run_dir)?;
+        if !checkpoints::verify_sums(&dir.join(checkpoints::SUMS))? {
+            tracing::warn!(dir = %dir.display(), "checkpoint written without checksums: not verified");
+        }
         let state_path = dir.join("resume.json");
         let text = std::fs::read_to_string(&state_path)
             .map_err(|e| BadInput(format!("{}: {e}", state_path.display())))?;
@@ -548,6 +551,10 @@ impl Trainer {
         let tmp = dir.join("resume.json.tmp");
         std::fs::write(&tmp, serde_json::to_string_pretty(&state)?)?;
         std::fs::rename(&tmp, dir.join("resume.json"))?;
+        checkpoints::write_sums(
+            &dir.join(checkpoints::SUMS),
+            &["learner.safetensors", "replay.bin", "resume.json"],
+        )?;
         checkpoints::commit(
             &self.run_dir,
             self.counters.episodes,
@@ -800,6 +807,10 @@ impl Trainer {
             self.learner.as_ref(),
             c,
         )?;
+        checkpoints::write_sums(
+            &self.run_dir.join("checkpoint.safetensors.sha256"),
+            &["checkpoint.safetensors"],
+        )?;
         let (recent_return, recent_success) = self.recent_means();
         let report = TrainReport {
             run_dir: self.run_dir.clone(),
@@ -920,8 +931,19 @@ pub fn evaluate_checkpoint(
     let dir = checkpoint_path.parent().unwrap_or(Path::new("."));
     let config_path = dir.join("config.toml");
     let cfg = Config::load(Some(&config_path), &[])?;
-    let (learner, _) =
+    let sums = PathBuf::from(format!("{}.sha256", checkpoint_path.display()));
+    if !checkpoints::verify_sums(&sums)? {
+        tracing::warn!(file = %checkpoint_path.display(), "no checksum beside the checkpoint: not verified");
+    }
+    let (learner, c) =
         load_learner(&cfg, checkpoint_path).map_err(|e| common::cli::BadInput(format!("{e:#}")))?;
+    if let Some(net) = non_finite_policy(&learner.policies(), c.learner_steps) {
+        return Err(common::cli::BadInput(format!(
+            "{}: {net}: not a usable checkpoint",
+            checkpoint_path.display()
+        ))
+        .into());
+    }
     let seed = seed.unwrap_or(cfg.run.seed);
     evaluate(&cfg, weights(learner.policies()), episodes, seed)
 }

@@ -615,3 +615,71 @@ fn a_sweep_runs_configs_by_seeds_skips_finished_runs_and_refuses_bad_input() {
         assert!(!log.contains("[sweep] start"), "{log}");
     }
 }
+
+/// Flips a byte of `path` at `at` (from the end if negative).
+fn flip(path: &std::path::Path, at: i64) {
+    let mut bytes = std::fs::read(path).unwrap();
+    let i = if at < 0 { bytes.len() as i64 + at } else { at } as usize;
+    bytes[i] ^= 0x40;
+    std::fs::write(path, bytes).unwrap();
+}
+
+#[test]
+fn a_changed_checkpoint_file_is_refused_by_name() {
+    // Issue: flipped bytes in replay.bin or the weights, or an edited resume.json, were
+    // resumed and evaluated as if nothing had happened.
+    let runs = runs_dir("sums");
+    let out = train(&runs, "r", &[]);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    let dir = runs.join("r");
+    let latest = dir
+        .join("checkpoints")
+        .join(std::fs::read_to_string(dir.join("checkpoints/latest")).unwrap());
+    let before = std::fs::read(dir.join("episodes.csv")).unwrap();
+    let check = |file: &str| {
+        let mut c = bin("learner");
+        c.arg("resume-check").arg(&dir);
+        let out = run(c, LIMIT);
+        let (_, stderr) = texts(&out);
+        assert_eq!(out.status.code(), Some(2), "resume-check, {file}: {stderr}");
+        assert!(
+            stderr.contains(file) && stderr.contains("checksum"),
+            "{stderr}"
+        );
+        let out = resume(&dir, &["--set", "train.total_env_steps=800"]);
+        let (_, stderr) = texts(&out);
+        assert_eq!(out.status.code(), Some(2), "resume, {file}: {stderr}");
+        assert!(stderr.contains(file), "{stderr}");
+        assert_eq!(
+            std::fs::read(dir.join("episodes.csv")).unwrap(),
+            before,
+            "nothing written"
+        );
+    };
+    for (file, at) in [
+        ("replay.bin", -100),
+        ("learner.safetensors", -400),
+        ("resume.json", 20),
+    ] {
+        let path = latest.join(file);
+        flip(&path, at);
+        check(file);
+        flip(&path, at); // back as it was
+    }
+    let out = resume(&dir, &["--set", "train.total_env_steps=800"]);
+    assert!(out.status.success(), "restored: {}", texts(&out).1);
+
+    let weights = dir.join("checkpoint.safetensors");
+    flip(&weights, -400);
+    let mut c = bin("learner");
+    c.args(["eval", "--episodes", "1", "--checkpoint"])
+        .arg(&weights);
+    let out = run(c, LIMIT);
+    let (_, stderr) = texts(&out);
+    assert_eq!(out.status.code(), Some(2), "eval: {stderr}");
+    assert!(
+        stderr.contains("checkpoint.safetensors") && stderr.contains("checksum"),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(&runs).ok();
+}
