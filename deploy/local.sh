@@ -131,7 +131,11 @@ tail_pid=$!
 
 # A process that ended the run by dying: its name, exit code and last log lines.
 died() { # slot status
-  echo "${names[$1]} died (exit $2): stopping the run; the end of ${logs[$1]}:" >&2
+  if (($2 > 128)); then
+    echo "${names[$1]} died (exit $2, signal $(($2 - 128))): stopping the run; the end of ${logs[$1]}:" >&2
+  else
+    echo "${names[$1]} failed (exit $2): stopping the run; the end of ${logs[$1]}:" >&2
+  fi
   tail -n 5 "${logs[$1]}" 2> /dev/null | sed 's/^/  /' >&2 || true
 }
 stopping=0

@@ -162,7 +162,8 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
     )?;
 
     let mut pending: VecDeque<EpisodeMsg> = VecDeque::new();
-    let mut last_heard = Instant::now();
+    let mut silence = Silence::new(cfg.runtime.actors as usize, timeout);
+    let mut stalled = None;
     let result = (|| -> anyhow::Result<()> {
         while !trainer.done() {
             if bus.terminated() {
@@ -180,14 +181,15 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
                 // the services' history once the publishers see it.
                 let _ = weights.update_connections();
                 let _ = control.update_connections();
-                anyhow::ensure!(
-                    last_heard.elapsed() < timeout,
-                    "learner: no episode from any actor for {timeout:?}"
-                );
+                if let Some(who) = silence.check() {
+                    // Nothing to train on and no actor talks: save, then stop naming them.
+                    tracing::error!("learner: {who}: saving the run and stopping");
+                    stalled = Some(who);
+                    break;
+                }
                 ipc::wait(&listener, Duration::from_millis(100));
                 continue;
             }
-            last_heard = Instant::now();
             // Sync: one episode end at a time; async: all pending, training once.
             let take = match cfg.runtime.mode {
                 Mode::Sync => 1,
@@ -200,6 +202,7 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
                     a < cfg.runtime.actors as usize,
                     "episode from unknown actor {a}"
                 );
+                silence.heard(a);
                 // A restarted actor (new generation) counts its episodes from zero; the
                 // episode its dead process had not finished was lost with it.
                 let before = accounted;
@@ -256,12 +259,18 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
             }
             publish(&trainer, &accounted, &mut header)?;
         }
-        // The end of the run, or an interruption: save it as it stands.
+        // The end of the run, an interruption or silent actors: save it as it stands.
         if trainer.checkpoint_pending() {
             save_full(&mut trainer, &accounted, &mut c)?;
         }
         Ok(())
     })();
+    let result = result.and_then(|()| match stalled {
+        Some(who) => Err(anyhow::anyhow!(
+            "learner: {who} (stopped or stalled?): the run is saved as it stood; go on with --resume"
+        )),
+        None => Ok(()),
+    });
     // Whatever happened, tell every process the run is over.
     let _ = ipc::publish_copy(
         &control,
@@ -287,6 +296,70 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
     let report = trainer.finish()?;
     c.wall_seconds = start.elapsed().as_secs_f64();
     Ok((report, c))
+}
+
+/// When each actor's last episode arrived: warns, at most every [`SILENCE_WARNING`], about
+/// an actor silent for longer than that, and names the silent ones once no actor has sent
+/// an episode for the peer timeout.
+struct Silence {
+    last: Vec<Instant>,
+    timeout: Duration,
+    warned: Instant,
+}
+
+/// How long an actor may be silent before the learner warns about it.
+const SILENCE_WARNING: Duration = Duration::from_secs(10);
+
+impl Silence {
+    fn new(actors: usize, timeout: Duration) -> Self {
+        let now = Instant::now();
+        Self {
+            last: vec![now; actors],
+            timeout,
+            warned: now,
+        }
+    }
+
+    fn heard(&mut self, actor: usize) {
+        self.last[actor] = Instant::now();
+    }
+
+    /// The silent actors, named with how long each has been silent.
+    fn silent(&self, longer_than: Duration) -> Vec<String> {
+        self.last
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| t.elapsed() > longer_than)
+            .map(|(a, t)| format!("actor {a} ({:.0} s)", t.elapsed().as_secs_f64()))
+            .collect()
+    }
+
+    /// While the learner waits for an episode: `Some(message)` once every actor has been
+    /// silent for the peer timeout; a warning before that.
+    fn check(&mut self) -> Option<String> {
+        let newest = self
+            .last
+            .iter()
+            .max()
+            .map_or(Duration::ZERO, |t| t.elapsed());
+        if newest >= self.timeout {
+            return Some(format!(
+                "no episode for {:.0} s (runtime.peer_timeout) from {}",
+                self.timeout.as_secs_f64(),
+                self.silent(Duration::ZERO).join(", ")
+            ));
+        }
+        let silent = self.silent(SILENCE_WARNING);
+        if !silent.is_empty() && self.warned.elapsed() >= SILENCE_WARNING {
+            self.warned = Instant::now();
+            tracing::warn!(
+                "learner: waiting for episodes: silent {}; the run is saved and stopped after {:.0} s without any",
+                silent.join(", "),
+                self.timeout.as_secs_f64()
+            );
+        }
+        None
+    }
 }
 
 /// How long a wait for replay may go on after SIGINT / SIGTERM: a live replay keeps serving

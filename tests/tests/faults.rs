@@ -442,3 +442,66 @@ fn a_live_run_has_one_owner_and_is_left_unharmed() {
     assert_eq!(code, Some(0), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_stalled_actor_is_named_and_the_run_is_saved() {
+    // Issue: with the only actor stopped (SIGSTOP), the learner gave up after the peer
+    // timeout, the launcher said "learner died" and nothing was saved.
+    let id = unique("stalled");
+    let mut child = launch(
+        &id,
+        &[
+            "train.total_env_steps=1000000",
+            "algo.gradient_steps=20",
+            "train.checkpoint_every=100000",
+            "runtime.peer_timeout=12",
+        ],
+    );
+    let dir = run_dir(&id);
+    // Stop the actor once the learner has trained on a few episodes.
+    let start = Instant::now();
+    let episodes = || {
+        std::fs::read_to_string(dir.join("progress.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|p| p["episodes"].as_u64())
+            .unwrap_or(0)
+    };
+    while episodes() < 3 {
+        if start.elapsed() > Duration::from_secs(60) {
+            kill_run(&mut child, &id);
+            panic!("no episodes within a minute\n{}", tests::run_logs(&dir));
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let actor = pid_of(&id, "actor run").expect("the actor runs");
+    let _ = Command::new("kill")
+        .args(["-STOP", &actor.to_string()])
+        .status();
+    let (code, _, stderr) = finish(child, &id);
+    // The launcher ends it; this only makes sure.
+    let _ = Command::new("kill")
+        .args(["-KILL", &actor.to_string()])
+        .stderr(Stdio::null())
+        .status();
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(
+        stderr.contains("learner failed") && !stderr.contains("learner died"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("actor 0") && stderr.contains("saved"),
+        "the learner names the silent actor: {stderr}"
+    );
+    let log = std::fs::read_to_string(dir.join("logs/learner.log")).unwrap();
+    assert!(
+        log.contains("waiting for episodes: silent actor 0"),
+        "it warned while it waited: {log}"
+    );
+    // The run was saved as it stood and can go on.
+    let mut check = tests::bin("learner");
+    check.arg("resume-check").arg(&dir);
+    let out = tests::run(check, Duration::from_secs(60));
+    assert!(out.status.success(), "{}", texts(&out).1);
+    std::fs::remove_dir_all(&dir).ok();
+}
