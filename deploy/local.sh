@@ -112,6 +112,8 @@ start() { # slot name generation command...
   pids[$slot]=$!
   gens[$slot]=$gen
 }
+# Logs are appended to on resume: show only this attempt's part.
+log_start=$(stat -c %s "$run_dir/logs/learner.log" 2> /dev/null || echo 0)
 start 0 replay 0 "$bin/replay" run "${common[@]}" "${mode[@]}"
 start 1 learner 0 "$bin/learner" run "${common[@]}" "${mode[@]}" --json
 for ((i = 0; i < actors; i++)); do
@@ -125,7 +127,7 @@ echo "run $run_id: replay, learner and $actors actor(s) $verb; logs in $run_dir/
 if [[ -t 2 ]]; then
   "$bin/learner" progress "$run_dir" --pid "${pids[1]}" &
 else
-  tail -n +1 -F "$run_dir/logs/learner.log" 2> /dev/null &
+  tail -c +$((log_start + 1)) -F "$run_dir/logs/learner.log" 2> /dev/null &
 fi
 tail_pid=$!
 

@@ -320,7 +320,11 @@ pub struct Progress {
     pub recent_return: f64,
     pub recent_success: f64,
     pub elapsed_s: f64,
+    /// The run has reached its end (all its env steps).
     pub done: bool,
+    /// The learner has left the run: at its end, or stopped (Ctrl-C) before it.
+    #[serde(default)]
+    pub ended: bool,
     /// Episodes and learner steps when this process started (a resumed run), for the rates.
     #[serde(default)]
     pub started_episodes: u64,
@@ -741,7 +745,7 @@ impl Trainer {
     }
 
     /// Rewrites `progress.json` (atomically: tmp file, then rename).
-    fn write_progress(&mut self, done: bool) -> anyhow::Result<()> {
+    fn write_progress(&mut self, ended: bool) -> anyhow::Result<()> {
         let c = self.counters;
         let (recent_return, recent_success) = self.recent_means();
         let p = Progress {
@@ -753,7 +757,8 @@ impl Trainer {
             recent_return,
             recent_success,
             elapsed_s: self.start.elapsed().as_secs_f64(),
-            done,
+            done: self.done(),
+            ended,
             started_episodes: self.started.episodes,
             started_learner_steps: self.started.learner_steps,
         };

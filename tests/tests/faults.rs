@@ -257,9 +257,14 @@ fn a_run_stopped_with_ctrl_c_resumes_as_if_never_stopped() {
     );
 
     let child = launcher(&["--resume", dir.to_str().unwrap()], &[]);
-    let (code, _, stderr) = finish(child, &id);
+    let (code, stdout, stderr) = finish(child, &id);
     phase("resumed run ended");
     assert_eq!(code, Some(0), "{stderr}");
+    // Off a terminal the launcher shows the learner's log (appended to on resume).
+    assert!(
+        !stdout.contains("interrupted") && stdout.contains("learner: resumed"),
+        "the resumed run shows its own log, not the stopped attempt's: {stdout}"
+    );
     let learner = json(dir.join("counters/learner.json"));
     assert_eq!(learner["resumed"], 1, "{learner}");
     assert_eq!(learner["episodes"], 60, "{learner}");

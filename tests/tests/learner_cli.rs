@@ -440,6 +440,11 @@ fn ctrl_c_saves_a_train_local_run_and_it_resumes_exactly() {
         format!("{stopped:010}"),
         "saved as it stood"
     );
+    // The progress bar tells a stopped run from a finished one, and does not wait for it.
+    let out = progress(&dir);
+    let (_, stderr) = texts(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("stopped before the end"), "{stderr}");
     // SAC has no schedule, so the total does not change its course: resumed to a total a
     // few episodes on, the run equals one that went there in one go.
     let total = format!("train.total_env_steps={}", (stopped + 3) * 200);
@@ -681,5 +686,44 @@ fn a_changed_checkpoint_file_is_refused_by_name() {
         stderr.contains("checkpoint.safetensors") && stderr.contains("checksum"),
         "{stderr}"
     );
+    std::fs::remove_dir_all(&runs).ok();
+}
+
+/// `learner progress DIR` (no --pid), with a watchdog.
+fn progress(dir: &std::path::Path) -> std::process::Output {
+    let mut c = bin("learner");
+    c.arg("progress").arg(dir);
+    run(c, Duration::from_secs(30))
+}
+
+#[test]
+fn progress_ends_for_a_finished_a_dead_and_a_missing_run() {
+    // Issue: `learner progress` on a missing or dead run waited forever.
+    let runs = runs_dir("progress");
+    let out = train(&runs, "r", &[]);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    let dir = runs.join("r");
+    let t = std::time::Instant::now();
+    let out = progress(&dir);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    assert!(
+        t.elapsed() < Duration::from_secs(5),
+        "a finished run: at once"
+    );
+    // A run that died without a word: its progress.json says neither done nor ended.
+    let path = dir.join("progress.json");
+    let mut p: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    p["done"] = false.into();
+    p["ended"] = false.into();
+    std::fs::write(&path, p.to_string()).unwrap();
+    let out = progress(&dir);
+    let (_, stderr) = texts(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("not running"), "a dead run: {stderr}");
+    let out = progress(&runs.join("missing"));
+    let (_, stderr) = texts(&out);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("missing"), "{stderr}");
     std::fs::remove_dir_all(&runs).ok();
 }
