@@ -6,6 +6,7 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use common::cli::{BadInput, ConfigArgs};
 use common::{Config, Task};
+use std::io::Write;
 use std::path::PathBuf;
 
 #[derive(Debug, Parser)]
@@ -204,18 +205,15 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             }
             let c = crate::process::run(&cfg, actor, generation)?;
             let json = serde_json::to_string(&c)?;
-            let name = match generation {
-                0 => format!("actor-{actor}"),
-                g => format!("actor-{actor}-g{g}"),
-            };
-            cfg.write_counters(&name, &json)?;
+            cfg.write_counters(&crate::process::counters_name(actor, generation), &json)?;
             tracing::info!(
                 actor,
                 episodes = c.episodes,
                 published = c.published,
                 "actor done"
             );
-            println!("{json}");
+            // Not println!: on a full disk it would panic.
+            writeln!(std::io::stdout(), "{json}")?;
         }
         Command::Expert {
             common,

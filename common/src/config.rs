@@ -883,8 +883,13 @@ impl Config {
         let dir = self.run_dir().join("counters");
         std::fs::create_dir_all(&dir)?;
         let path = dir.join(format!("{process}.json"));
-        std::fs::write(&path, json)?;
-        Ok(path)
+        // Whole or not at all: a full disk leaves the previous counters, not a 0-byte file.
+        let tmp = dir.join(format!("{process}.json.tmp"));
+        let written = std::fs::write(&tmp, json).and_then(|()| std::fs::rename(&tmp, &path));
+        if written.is_err() {
+            let _ = std::fs::remove_file(&tmp);
+        }
+        written.map(|()| path)
     }
 
     /// The resolved configuration as TOML, e.g. to store it with a run.

@@ -58,6 +58,8 @@ enum Command {
     },
 }
 
+use std::io::Write;
+
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Run {
@@ -76,7 +78,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 sampled = c.sampled,
                 "replay done"
             );
-            println!("{json}");
+            // Not println!: on a full disk it would panic.
+            writeln!(std::io::stdout(), "{json}")?;
         }
         Command::BenchIpc {
             mut config,

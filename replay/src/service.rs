@@ -9,8 +9,14 @@ use common::ipc::{self, Bus, ControlMsg, Cut, IpcError, Role, SnapshotDone};
 use common::{checkpoints, seeds, Config, Transition};
 use std::time::{Duration, Instant};
 
-/// How long the replay process keeps serving after a termination signal.
+/// How long the replay process keeps serving after a termination signal at most.
 const SIGNAL_GRACE: Duration = Duration::from_secs(20);
+/// After a termination signal, how long the learner may stay silent before replay takes it
+/// for gone and ends (a live learner finishing its update block asks every few ms).
+const SIGNAL_LEARNER_SILENCE: Duration = Duration::from_secs(3);
+/// How often the counters are written while the process runs (a killed process leaves
+/// the last of them).
+const COUNTERS_EVERY: Duration = Duration::from_secs(2);
 
 /// What the replay process counted; `inserted - len` were evicted (FIFO), and
 /// `discarded` were the steps of episodes that never completed (an actor killed between
@@ -112,12 +118,17 @@ pub fn run(cfg: &Config, slow: Duration, resume: bool) -> anyhow::Result<ReplayC
     };
 
     let mut signalled: Option<Instant> = None;
+    // The learner's last word (a request or a control message) and whether it started the run.
+    let mut learner_heard = Instant::now();
+    let mut started = false;
+    let mut counters_written = Instant::now();
     loop {
         drain(&mut buffer, &mut episodes, &mut c)?;
         while let Some(request) = server
             .receive()
             .map_err(|e| anyhow::anyhow!("receive sample request: {e:?}"))?
         {
+            learner_heard = Instant::now();
             let want = *request.payload();
             // The episodes that triggered this update must be in the buffer first.
             wait_for(&want.after, &mut buffer, &mut episodes, &mut c)?;
@@ -137,6 +148,7 @@ pub fn run(cfg: &Config, slow: Duration, resume: bool) -> anyhow::Result<ReplayC
             .receive()
             .map_err(|e| anyhow::anyhow!("receive snapshot request: {e:?}"))?
         {
+            learner_heard = Instant::now();
             let want = *request.payload();
             wait_for(&want.cut, &mut buffer, &mut episodes, &mut c)?;
             let dir = checkpoints::dir(&cfg.run_dir(), want.checkpoint);
@@ -170,16 +182,46 @@ pub fn run(cfg: &Config, slow: Duration, resume: bool) -> anyhow::Result<ReplayC
             .receive()
             .map_err(|e| anyhow::anyhow!("receive control: {e:?}"))?
         {
+            learner_heard = Instant::now();
+            started |= m.command == ControlMsg::START;
             shutdown |= m.command == ControlMsg::SHUTDOWN;
         }
         // On SIGINT / SIGTERM keep serving until the learner, which finishes its update
-        // block and saves the run, says shutdown (or the grace period ends).
+        // block and saves the run, says shutdown; a learner that has gone quiet (or is
+        // gone) is not waited for.
         if bus.terminated() && signalled.is_none() {
             signalled = Some(Instant::now());
         }
-        if shutdown || signalled.is_some_and(|t| t.elapsed() > SIGNAL_GRACE) {
+        let quiet = learner_heard.elapsed();
+        if shutdown
+            || signalled.is_some_and(|t| {
+                t.elapsed() > SIGNAL_GRACE || t.elapsed().min(quiet) > SIGNAL_LEARNER_SILENCE
+            })
+        {
             drain(&mut buffer, &mut episodes, &mut c)?;
             break;
+        }
+        // Alone, replay would wait for ever: a learner that never starts the run, or has
+        // been silent for twice its own patience with the actors, is gone.
+        anyhow::ensure!(
+            started || quiet < timeout,
+            "replay: no learner started the run within {timeout:?} (runtime.peer_timeout): is `learner run` running for run {}?",
+            cfg.runtime.run_id
+        );
+        anyhow::ensure!(
+            quiet < 2 * timeout,
+            "replay: no word from the learner for {:?} (twice runtime.peer_timeout): it is gone",
+            2 * timeout
+        );
+        if counters_written.elapsed() > COUNTERS_EVERY {
+            counters_written = Instant::now();
+            c.len = buffer.len();
+            if let Err(e) = serde_json::to_string(&c)
+                .map_err(anyhow::Error::from)
+                .and_then(|j| Ok(cfg.write_counters("replay", &j)?))
+            {
+                tracing::warn!("replay: writing its counters: {e:#}");
+            }
         }
         ipc::wait(&listener, Duration::from_millis(100));
     }

@@ -131,8 +131,23 @@ pub fn write(
     cut: &Cut,
 ) -> anyhow::Result<u64> {
     let tmp = path.with_extension("tmp");
-    let file =
-        std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    let written = write_to(&tmp, path, buffer, rng, cut);
+    if written.is_err() {
+        // A full disk, say: leave nothing half-written behind.
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
+}
+
+/// [`write`] into `tmp`, then renamed to `path`.
+fn write_to(
+    tmp: &Path,
+    path: &Path,
+    buffer: &ReplayBuffer<Transition>,
+    rng: &Rng,
+    cut: &Cut,
+) -> anyhow::Result<u64> {
+    let file = std::fs::File::create(tmp).with_context(|| format!("creating {}", tmp.display()))?;
     let mut w = BufWriter::new(file);
     let kept: Vec<&Transition> = buffer
         .iter()
@@ -157,7 +172,7 @@ pub fn write(
     }
     let file = w.into_inner().map_err(|e| e.into_error())?;
     file.sync_all()?;
-    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;
+    std::fs::rename(tmp, path).with_context(|| format!("writing {}", path.display()))?;
     Ok(kept.len() as u64)
 }
 

@@ -136,6 +136,17 @@ impl Cluster {
         actors: u32,
         replay_args: &[&str],
     ) -> Cluster {
+        Self::new(tag, config, sets, Some(actors), replay_args)
+    }
+
+    /// A cluster in an iceoryx2 domain of its own; `actors` None: replay alone.
+    fn new(
+        tag: &str,
+        config: &str,
+        sets: &[&str],
+        actors: Option<u32>,
+        replay_args: &[&str],
+    ) -> Cluster {
         let id = unique(tag);
         let base = std::env::temp_dir().join(format!("cluster-{id}"));
         let iox_root = base.join("iox");
@@ -153,13 +164,17 @@ impl Cluster {
         Self::launch(
             &id,
             &base,
-            shm_prefix,
-            iox_root,
+            (shm_prefix, iox_root),
             config,
             sets,
             actors,
             replay_args,
         )
+    }
+
+    /// Only the replay process of a run of `config` (no learner, no actors).
+    pub fn replay_alone(tag: &str, config: &str, sets: &[&str]) -> Cluster {
+        Self::new(tag, config, sets, None, &[])
     }
 
     /// Another run in the same iceoryx2 domain (config, prefix, root) as `self`.
@@ -169,31 +184,30 @@ impl Cluster {
         Self::launch(
             &id,
             &base,
-            self.shm_prefix.clone(),
-            self.iox_root.clone(),
+            (self.shm_prefix.clone(), self.iox_root.clone()),
             config,
             sets,
-            actors,
+            Some(actors),
             &[],
         )
     }
 
-    #[allow(clippy::too_many_arguments)]
+    /// Starts replay and, unless `actors` is None (replay alone, one actor in its
+    /// config), the learner and the actors.
     fn launch(
         id: &str,
         base: &std::path::Path,
-        shm_prefix: String,
-        iox_root: PathBuf,
+        (shm_prefix, iox_root): (String, PathBuf),
         config: &str,
         sets: &[&str],
-        actors: u32,
+        actors: Option<u32>,
         replay_args: &[&str],
     ) -> Cluster {
         let runs_dir = base.join("runs");
         let iox_cfg = base.join("iceoryx2.toml");
         let mut all: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
         all.push(format!("runtime.run_id=\"{id}\""));
-        all.push(format!("runtime.actors={actors}"));
+        all.push(format!("runtime.actors={}", actors.unwrap_or(1)));
         all.push(format!("train.runs_dir=\"{}\"", runs_dir.display()));
         all.push(format!("runtime.iceoryx2_config=\"{}\"", iox_cfg.display()));
         let run_dir = runs_dir.join(id);
@@ -219,6 +233,9 @@ impl Cluster {
         replay.extend(flags.clone());
         replay.extend(replay_args.iter().map(|s| s.to_string()));
         c.children.push(spawn("replay", "replay", replay));
+        let Some(actors) = actors else {
+            return c;
+        };
         let mut learner = vec!["run".to_string(), "--json".to_string()];
         learner.extend(flags.clone());
         c.children.push(spawn("learner", "learner", learner));
@@ -228,6 +245,16 @@ impl Cluster {
             c.children.push(spawn(&format!("actor-{a}"), "actor", args));
         }
         c
+    }
+
+    /// The process `name` ("replay", "learner", "actor-0", ...) of this cluster.
+    pub fn process(&mut self, name: &str) -> &mut std::process::Child {
+        &mut self
+            .children
+            .iter_mut()
+            .find(|(n, _)| n == name)
+            .unwrap_or_else(|| panic!("no process {name}"))
+            .1
     }
 
     /// Kills every process with SIGKILL (no cleanup of their own) and reaps them.

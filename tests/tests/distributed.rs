@@ -245,3 +245,54 @@ fn after_kill_9_of_everything_the_next_run_cleans_up_and_starts() {
     let (actor, replay) = (next.counters("actor-0"), next.counters("replay"));
     assert_eq!(u(&actor, "published"), u(&replay, "inserted"));
 }
+
+#[test]
+fn replay_never_waits_for_a_learner_that_is_gone_and_a_killed_actor_leaves_counters() {
+    // Issue: `replay run` alone waited for ever; with the learner gone, replay took 20 s
+    // after SIGTERM and was SIGKILLed; a killed process left no counters.
+    let sets = ["runtime.peer_timeout=4"];
+    let mut alone = Cluster::replay_alone("alone", "configs/pendulum/sac.toml", &sets);
+    let t = std::time::Instant::now();
+    let codes = alone.wait(Duration::from_secs(60));
+    assert_eq!(codes, [("replay".to_string(), Some(1))], "{}", alone.logs());
+    assert!(t.elapsed() < Duration::from_secs(30), "{:?}", t.elapsed());
+    assert!(
+        alone.logs().contains("no learner started the run"),
+        "{}",
+        alone.logs()
+    );
+
+    let long = [
+        "train.total_env_steps=1000000",
+        "algo.gradient_steps=10",
+        "runtime.peer_timeout=30",
+    ];
+    let mut run = Cluster::start("gone", "configs/pendulum/sac.toml", &long, 1, &[]);
+    std::thread::sleep(Duration::from_secs(5));
+    for name in ["learner", "actor-0"] {
+        let p = run.process(name);
+        let _ = p.kill();
+        let _ = p.wait();
+    }
+    let actor = run.counters("actor-0");
+    assert!(
+        u(&actor, "published") > 0,
+        "the killed actor's counters: {actor}"
+    );
+    let pid = run.process("replay").id();
+    let _ = std::process::Command::new("kill")
+        .args(["-TERM", &pid.to_string()])
+        .status();
+    let t = std::time::Instant::now();
+    while run.process("replay").try_wait().unwrap().is_none() {
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "replay still up 10 s after SIGTERM with the learner gone\n{}",
+            run.logs()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let status = run.process("replay").wait().unwrap();
+    assert_eq!(status.code(), Some(0), "{}", run.logs());
+    assert!(u(&run.counters("replay"), "received") > 0);
+}
