@@ -2,6 +2,10 @@
 # Set up the machine (deploy/bootstrap.sh), then check formatting and run every test of
 # the workspace in release. Extra arguments go to `cargo test` (e.g. a test name filter).
 set -euo pipefail
+if [[ ${1:-} == -h || ${1:-} == --help ]]; then
+  sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"
+  exit 0
+fi
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 "$root/deploy/bootstrap.sh"
 cd "$root"
