@@ -62,6 +62,7 @@ pub enum Command {
     Expert {
         #[command(flatten)]
         common: Common,
+        /// Number of episodes.
         #[arg(long, default_value_t = 50)]
         episodes: u32,
         /// Print one JSON object instead of a summary.
@@ -72,8 +73,10 @@ pub enum Command {
     BenchEnv {
         #[command(flatten)]
         common: Common,
+        /// Env steps to time.
         #[arg(long, default_value_t = 20_000)]
         steps: u64,
+        /// Print one JSON object instead of text.
         #[arg(long)]
         json: bool,
     },

@@ -25,6 +25,7 @@ pub enum Command {
         /// config.toml, plus any --set).
         #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["run_id", "config"])]
         resume: Option<PathBuf>,
+        /// Print one JSON object instead of text.
         #[arg(long)]
         json: bool,
     },
@@ -58,6 +59,7 @@ pub enum Command {
         /// Go on from the run's latest checkpoint.
         #[arg(long)]
         resume: bool,
+        /// Print one JSON object instead of text.
         #[arg(long)]
         json: bool,
     },
@@ -77,9 +79,10 @@ pub enum Command {
         /// runs/<run-id>/checkpoint.safetensors (its config.toml is read beside it).
         #[arg(long)]
         checkpoint: PathBuf,
-        /// Number of evaluation episodes.
-        #[arg(long, default_value_t = 20)]
-        episodes: u32,
+        /// Number of evaluation episodes [default: the run's train.eval_episodes, as its
+        /// training evaluated]
+        #[arg(long)]
+        episodes: Option<u32>,
         /// The episodes' resets derive from this seed (default: the run's run.seed, the
         /// episodes its training evaluated on).
         #[arg(long)]
@@ -94,10 +97,13 @@ pub enum Command {
         config: ConfigArgs,
         #[arg(long, value_enum, default_value = "sac")]
         method: common::config::Method,
+        /// Timed gradient steps.
         #[arg(long, default_value_t = 1000)]
         steps: u32,
+        /// Untimed gradient steps first.
         #[arg(long, default_value_t = 50)]
         warmup: u32,
+        /// Print one JSON object instead of text.
         #[arg(long)]
         json: bool,
     },
@@ -142,6 +148,7 @@ pub enum Command {
     Info {
         #[arg(long, default_value_t = 1)]
         threads: i32,
+        /// Print one JSON object instead of text.
         #[arg(long)]
         json: bool,
     },

@@ -325,7 +325,7 @@ fn held_out_eval(job: &Job, episodes: u32) -> anyhow::Result<crate::train_local:
     }
     let r = crate::train_local::evaluate_checkpoint(
         &job.dir.join("checkpoint.safetensors"),
-        episodes,
+        Some(episodes),
         Some(HELD_OUT + job.seed),
     )?;
     std::fs::write(&cache, serde_json::to_string_pretty(&r)?)?;

@@ -799,13 +799,18 @@ impl Trainer {
         if let Some(u) = self.updates_csv.as_mut() {
             u.flush()?;
         }
-        let final_eval = if self.cfg.train.eval_episodes > 0 {
-            self.evaluate()?
-        } else {
+        let (every, c) = (self.cfg.train.eval_every as u64, self.counters);
+        let final_eval = if self.cfg.train.eval_episodes == 0 {
             EvalReport::default()
+        } else if every > 0 && c.episodes > 0 && c.episodes.is_multiple_of(every) {
+            // The periodic evaluation of this episode is in eval.csv already: the same
+            // deterministic episodes again, for the report, without a second row.
+            let cfg = &self.cfg;
+            evaluate(cfg, self.policies(), cfg.train.eval_episodes, cfg.run.seed)?
+        } else {
+            self.evaluate()?
         };
         self.eval_csv.flush()?;
-        let c = self.counters;
         self.write_progress(true)?;
         checkpoint::save(
             &self.run_dir.join("checkpoint.safetensors"),
@@ -926,11 +931,11 @@ pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result
 }
 
 /// Loads the run of `checkpoint` (its sibling config.toml) and evaluates its deployed
-/// policy on `episodes` episodes reset from `seed` (default: the run's master seed, the
-/// episodes training evaluated on).
+/// policy on `episodes` episodes (default: the run's `train.eval_episodes`) reset from
+/// `seed` (default: the run's master seed): by default the episodes training evaluated on.
 pub fn evaluate_checkpoint(
     checkpoint_path: &Path,
-    episodes: u32,
+    episodes: Option<u32>,
     seed: Option<u64>,
 ) -> anyhow::Result<EvalReport> {
     let dir = checkpoint_path.parent().unwrap_or(Path::new("."));
@@ -950,6 +955,7 @@ pub fn evaluate_checkpoint(
         .into());
     }
     let seed = seed.unwrap_or(cfg.run.seed);
+    let episodes = episodes.unwrap_or(cfg.train.eval_episodes);
     evaluate(&cfg, weights(learner.policies()), episodes, seed)
 }
 

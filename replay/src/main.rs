@@ -32,6 +32,7 @@ enum Command {
         /// Transitions per publisher.
         #[arg(long, default_value_t = 1_000_000)]
         count: u64,
+        /// Print one JSON object instead of text.
         #[arg(long)]
         json: bool,
     },
@@ -53,6 +54,7 @@ enum Command {
         capacity: usize,
         #[arg(long, default_value_t = 256)]
         batch: usize,
+        /// Print one JSON object instead of text.
         #[arg(long)]
         json: bool,
     },

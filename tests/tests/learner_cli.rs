@@ -727,3 +727,35 @@ fn progress_ends_for_a_finished_a_dead_and_a_missing_run() {
     assert!(stderr.contains("missing"), "{stderr}");
     std::fs::remove_dir_all(&runs).ok();
 }
+
+#[test]
+fn eval_csv_has_one_row_per_evaluation_and_eval_defaults_to_the_runs_episodes() {
+    // Issue: the final evaluation wrote a second row when the episode count was a multiple
+    // of train.eval_every; `learner eval` ran 20 episodes where training ran 10.
+    let runs = runs_dir("evalrows");
+    let out = train(&runs, "r", &["--set", "train.eval_every=3"]);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    let dir = runs.join("r");
+    let csv = std::fs::read_to_string(dir.join("eval.csv")).unwrap();
+    let episodes: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    assert_eq!(episodes, ["3"], "one row for episode 3: {csv}");
+    let mut c = bin("learner");
+    c.args(["eval", "--json", "--checkpoint"])
+        .arg(dir.join("checkpoint.safetensors"));
+    let out = run(c, LIMIT);
+    let (stdout, stderr) = texts(&out);
+    assert!(out.status.success(), "{stderr}");
+    let r: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(r["episodes"], 2, "train.eval_episodes of the run: {r}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(
+        r["success_rate"], report["final_eval"]["success_rate"],
+        "the same episodes as the final evaluation"
+    );
+    std::fs::remove_dir_all(&runs).ok();
+}
