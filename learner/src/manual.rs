@@ -11,16 +11,29 @@
 
 use tch::{Kind, Tensor};
 
+/// Panics unless `t` is a contiguous f32 CPU tensor: what a raw view of its buffer needs
+/// (checked in every build, not only in debug ones, which tests and CI never run).
+fn check_viewable(t: &Tensor) {
+    assert!(
+        t.is_contiguous() && t.kind() == Kind::Float && t.device() == tch::Device::Cpu,
+        "manual: a raw view needs a contiguous f32 CPU tensor, got {:?} {:?} (contiguous: {})",
+        t.kind(),
+        t.device(),
+        t.is_contiguous()
+    );
+}
+
 /// The f32 buffer of a contiguous CPU tensor.
-pub fn data(t: &Tensor) -> &[f32] {
-    debug_assert!(t.is_contiguous() && t.kind() == Kind::Float);
-    // SAFETY: contiguous f32 storage of `numel` elements, alive as long as `t`.
+pub(crate) fn data(t: &Tensor) -> &[f32] {
+    check_viewable(t);
+    // SAFETY: contiguous f32 CPU storage of `numel` elements (checked above), alive as
+    // long as `t`; the module's invariant: nothing writes it while the slice lives.
     unsafe { std::slice::from_raw_parts(t.data_ptr() as *const f32, t.numel()) }
 }
 
 /// The mutable f32 buffer of a contiguous CPU tensor.
-pub fn data_mut(t: &mut Tensor) -> &mut [f32] {
-    debug_assert!(t.is_contiguous() && t.kind() == Kind::Float);
+pub(crate) fn data_mut(t: &mut Tensor) -> &mut [f32] {
+    check_viewable(t);
     // SAFETY: as `data`; `&mut` keeps other Rust references to `t` away meanwhile.
     unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, t.numel()) }
 }
@@ -164,6 +177,17 @@ pub fn backward(
     want_input.then_some(d)
 }
 
+/// Whether no two of `buffers` share memory (two tensor handles may view one storage).
+fn disjoint(buffers: &[&[f32]]) -> bool {
+    let span = |b: &[f32]| b.as_ptr_range();
+    buffers.iter().enumerate().all(|(i, a)| {
+        buffers[i + 1..].iter().all(|b| {
+            let (a, b) = (span(a), span(b));
+            a.end <= b.start || b.end <= a.start
+        })
+    })
+}
+
 /// Adam's moment and parameter update on flat buffers (`torch.optim.Adam` defaults).
 pub fn adam(params: &mut Tensor, grad: &Tensor, m: &mut Tensor, v: &mut Tensor, t: i64, lr: f64) {
     const B1: f32 = 0.9;
@@ -174,9 +198,46 @@ pub fn adam(params: &mut Tensor, grad: &Tensor, m: &mut Tensor, v: &mut Tensor, 
     let step = (lr / bc1) as f32;
     let inv_bc2 = (1.0 / bc2) as f32;
     let (p, g, m, v) = (data_mut(params), data(grad), data_mut(m), data_mut(v));
+    assert!(
+        [g.len(), m.len(), v.len()] == [p.len(); 3] && disjoint(&[&*p, g, &*m, &*v]),
+        "manual::adam: parameters, gradient and moments must be four buffers of one length"
+    );
     for i in 0..p.len() {
         m[i] = B1 * m[i] + (1.0 - B1) * g[i];
         v[i] = B2 * v[i] + (1.0 - B2) * g[i] * g[i];
         p[i] -= step * m[i] / ((v[i] * inv_bc2).sqrt() + EPS);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    #[should_panic(expected = "contiguous f32 CPU tensor")]
+    fn a_raw_view_of_a_non_contiguous_tensor_panics_in_release_too() {
+        let t = Tensor::from_slice(&[1.0f32, 2.0, 3.0, 4.0])
+            .view([2, 2])
+            .tr();
+        let _ = data(&t);
+    }
+
+    #[test]
+    #[should_panic(expected = "four buffers")]
+    fn adam_refuses_aliased_buffers() {
+        let mut p = Tensor::zeros([4], (Kind::Float, tch::Device::Cpu));
+        let g = p.shallow_clone();
+        let (mut m, mut v) = (p.zeros_like(), p.zeros_like());
+        adam(&mut p, &g, &mut m, &mut v, 1, 1e-3);
+    }
+
+    #[test]
+    fn adam_on_four_buffers_steps_against_the_gradient() {
+        let mut p = Tensor::zeros([3], (Kind::Float, tch::Device::Cpu));
+        let g = Tensor::from_slice(&[1.0f32, -1.0, 0.0]);
+        let (mut m, mut v) = (p.zeros_like(), p.zeros_like());
+        adam(&mut p, &g, &mut m, &mut v, 1, 0.1);
+        let p = data(&p);
+        assert!(p[0] < 0.0 && p[1] > 0.0 && p[2] == 0.0, "{p:?}");
     }
 }

@@ -72,7 +72,9 @@ pub fn build(cfg: &Config, dims: Dims, seed: u64) -> Box<dyn Learner> {
 
 /// The flat weights of an agent's policy.
 pub fn export(agent: &SacAgent) -> ExportedPolicy {
-    let weights = Vec::<f32>::try_from(&agent.policy.net.params.detach()).unwrap_or_default();
+    // Never an empty vector in place of weights that cannot be read: actors would get it.
+    let weights = Vec::<f32>::try_from(&agent.policy.net.params.detach())
+        .expect("the policy's parameters are one f32 tensor");
     ExportedPolicy {
         layout: agent.policy.layout(),
         weights,
