@@ -6,16 +6,9 @@
 use crate::env::{Env, EnvSpec, Observation, Outcome, MAX_TERMS};
 use crate::expert::Expert;
 use common::config::{Config, Method, Schedule, Selection};
-use common::policy::{Inputs, Policy, PolicyLayout};
+use common::policy::{Inputs, Policy, PolicyLayout, PolicyWeights};
 use common::transition::{fill, Acting, EpisodeId, SKILL_DIM};
 use common::{Rng, Transition};
-
-/// Weights for one of the method's policies, as the learner exports them.
-#[derive(Clone, Debug, PartialEq)]
-pub struct PolicyWeights {
-    pub layout: PolicyLayout,
-    pub weights: Vec<f32>,
-}
 
 /// Weights that do not fit the policies this actor runs.
 #[derive(Debug, thiserror::Error)]

@@ -5,10 +5,11 @@
 //! and an episode summary to the learner, and in sync mode waits while its backlog of
 //! episodes the learner has not yet trained on exceeds `runtime.max_backlog`.
 
-use crate::acting::{run_episode, Agent, EpisodeSummary, PolicyWeights};
+use crate::acting::{run_episode, Agent, EpisodeSummary};
 use crate::env;
 use common::config::Mode;
 use common::ipc::{self, Bus, ControlMsg, EpisodeMsg, Role, WeightsHeader, SLICE};
+use common::policy::PolicyWeights;
 use common::policy::{Inputs, PolicyLayout};
 use common::transition::EpisodeId;
 use common::{seeds, Config, Transition};

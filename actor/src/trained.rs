@@ -2,10 +2,11 @@
 //! link it): the run's `config.toml` beside the checkpoint gives the method and layout,
 //! the checkpoint's exported policies the flat weights (`common::policy` layout).
 
-use crate::acting::{Agent, PolicyWeights};
+use crate::acting::Agent;
 use crate::env;
 use anyhow::Context;
 use common::cli::BadInput;
+use common::policy::PolicyWeights;
 use common::Config;
 use std::path::Path;
 

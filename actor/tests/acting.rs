@@ -2,9 +2,10 @@
 //! episode (`[curriculum]`), uniform noise in the warm-up (`algo.random_steps`), the policy
 //! otherwise; and a demonstrator's whole episodes. Real env, real expert.
 
-use actor::acting::{run_episode, Agent, PolicyWeights};
+use actor::acting::{run_episode, Agent};
 use actor::env::{self, Env};
 use common::config::{ActionSpace, Schedule};
+use common::policy::PolicyWeights;
 use common::transition::{Acting, EpisodeId};
 use common::{Config, Task, Transition};
 

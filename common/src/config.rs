@@ -852,7 +852,7 @@ impl Config {
             "an integer >= 1",
         )?;
         let r = &self.runtime;
-        let max_actors = crate::ipc::MAX_ACTORS as u32;
+        let max_actors = crate::cut::MAX_ACTORS as u32;
         check(
             (1..=max_actors).contains(&r.actors),
             "runtime.actors",

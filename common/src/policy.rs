@@ -64,6 +64,14 @@ impl Inputs {
 /// deployed policy first) in a learner checkpoint.
 pub const CHECKPOINT_POLICIES: [&str; 2] = ["export.policy0", "export.policy1"];
 
+/// One acting policy as the learner exports and broadcasts it and actors run it: its
+/// layout and its flat weights.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PolicyWeights {
+    pub layout: PolicyLayout,
+    pub weights: Vec<f32>,
+}
+
 /// The shape of a policy network.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub struct PolicyLayout {

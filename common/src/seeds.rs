@@ -50,7 +50,7 @@ pub fn her_stream(episode_seed: u64) -> Rng {
 /// A restarted actor's identity in the seed streams: generation 0 is the original
 /// process, each restart gets fresh episode seeds.
 pub fn restarted(actor: u32, generation: u32) -> u32 {
-    actor + generation * crate::ipc::MAX_ACTORS as u32
+    actor + generation * crate::cut::MAX_ACTORS as u32
 }
 
 /// The replay buffer's sampling stream.

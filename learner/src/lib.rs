@@ -3,6 +3,7 @@
 //! (`optim`) and one SAC agent's update (`sac`). The algorithm code never touches IPC;
 //! the runtime (`train_local`, later the distributed learner) never touches loss math.
 
+pub mod agent;
 pub mod batch;
 pub mod bench;
 pub mod checkpoint;
@@ -17,7 +18,6 @@ pub mod plot;
 pub mod progress;
 pub mod results;
 pub mod runtime;
-pub mod sac;
 pub mod sweep;
 pub mod torch_check;
 pub mod train_local;

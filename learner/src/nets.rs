@@ -149,7 +149,7 @@ impl GaussianPolicy {
 
     /// A reparameterized sample for each row of `x`, with standard normal noise from
     /// `noise`, through autograd: the readable reference that `tests/gradients.rs` checks
-    /// the hand-written passes of [`crate::sac`] against (training uses those).
+    /// the hand-written passes of [`crate::agent`] against (training uses those).
     pub fn sample(&self, x: &Tensor, noise: &mut Rng) -> PolicySample {
         let (mean, log_std) = self.distribution(x);
         let eps = standard_normal(noise, &mean.size());

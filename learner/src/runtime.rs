@@ -9,10 +9,12 @@
 //! drops when the learner falls behind. Both measure the achieved ratio and policy lag.
 
 use crate::train_local::{create_run_dir, TrainReport, Trainer};
-use actor::acting::{EpisodeSummary, PolicyWeights};
+use actor::acting::EpisodeSummary;
 use common::config::Mode;
+use common::cut::Cut;
 use common::ipc::UpdateConnections;
-use common::ipc::{self, Bus, ControlMsg, Cut, EpisodeMsg, Role, SnapshotRequest, WeightsHeader};
+use common::ipc::{self, Bus, ControlMsg, EpisodeMsg, Role, SnapshotRequest, WeightsHeader};
+use common::policy::PolicyWeights;
 use common::transition::EpisodeId;
 use common::Config;
 use std::collections::VecDeque;

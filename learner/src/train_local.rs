@@ -7,14 +7,15 @@
 use crate::batch::{Batch, Dims};
 use crate::checkpoint::{self, Counters};
 use crate::demos::Demos;
-use crate::methods::{self, ExportedPolicy, Learner};
+use crate::methods::{self, Learner};
 use crate::metrics::{Csv, CsvPrefix, Means};
-use actor::acting::{run_episode, Agent, EpisodeSummary, PolicyWeights};
+use actor::acting::{run_episode, Agent, EpisodeSummary};
 use actor::env;
 use anyhow::Context;
 use common::cli::{BadInput, Interrupted};
 use common::config::{Method, NonFinite};
-use common::ipc::Cut;
+use common::cut::Cut;
+use common::policy::PolicyWeights;
 use common::transition::EpisodeId;
 use common::{checkpoints, seeds, Config, Transition};
 use replay::ReplayBuffer;
@@ -68,17 +69,6 @@ pub fn dims(cfg: &Config, spec: &env::EnvSpec) -> Dims {
             0
         },
     }
-}
-
-/// The learner's policies as the actors take them.
-pub fn weights(policies: Vec<ExportedPolicy>) -> Vec<PolicyWeights> {
-    policies
-        .into_iter()
-        .map(|p| PolicyWeights {
-            layout: p.layout,
-            weights: p.weights,
-        })
-        .collect()
 }
 
 /// Runs `episodes` deterministic episodes of the deployed policy (the same reset seeds at
@@ -227,7 +217,7 @@ fn network_of(stat: &str, method: Method) -> String {
 }
 
 /// Names the policy with a non-finite weight, if any.
-fn non_finite_policy(policies: &[ExportedPolicy], learner_steps: u64) -> Option<String> {
+fn non_finite_policy(policies: &[PolicyWeights], learner_steps: u64) -> Option<String> {
     let i = policies
         .iter()
         .position(|p| p.weights.iter().any(|w| !w.is_finite()))?;
@@ -586,7 +576,7 @@ impl Trainer {
 
     /// The current acting policies (weight version `counters().weight_version`).
     pub fn policies(&self) -> Vec<PolicyWeights> {
-        weights(self.learner.policies())
+        self.learner.policies()
     }
 
     /// Accounts one finished episode of actor `actor`: if `train` and replay holds
@@ -956,7 +946,7 @@ pub fn evaluate_checkpoint(
     }
     let seed = seed.unwrap_or(cfg.run.seed);
     let episodes = episodes.unwrap_or(cfg.train.eval_episodes);
-    evaluate(&cfg, weights(learner.policies()), episodes, seed)
+    evaluate(&cfg, learner.policies(), episodes, seed)
 }
 
 /// Reads the learner back from a run's checkpoint (for tests and resumption).

@@ -3,10 +3,10 @@
 
 use common::config::{AlgoConfig, NetworkConfig};
 use common::Rng;
+use learner::agent::SacAgent;
 use learner::methods::ebe_ac::information;
 use learner::nets::{gaussian_log_prob, TwinCritic};
 use learner::optim::Temperature;
-use learner::sac::SacAgent;
 use tch::{Kind, Tensor};
 
 fn randn(rng: &mut Rng, rows: i64, cols: i64, scale: f64) -> Tensor {

@@ -2,11 +2,11 @@
 
 use common::config::{AlgoConfig, Config, NetworkConfig};
 use common::{Rng, Transition};
+use learner::agent::SacAgent;
 use learner::batch::{Batch, Dims};
 use learner::methods::diayn::Skills;
 use learner::nets::{gaussian_log_prob, tanh_log_det, GaussianPolicy};
 use learner::optim::Temperature;
-use learner::sac::SacAgent;
 use tch::{Kind, Tensor};
 
 fn values(t: &Tensor) -> Vec<f64> {

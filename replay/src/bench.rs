@@ -2,7 +2,7 @@
 //! the time to save it into a checkpoint and read it back.
 
 use crate::{snapshot, ReplayBuffer};
-use common::ipc::Cut;
+use common::cut::Cut;
 use common::{Rng, Transition};
 use std::time::Instant;
 

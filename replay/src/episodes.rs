@@ -4,7 +4,7 @@
 //! when that actor's next episode (or next process) starts.
 
 use crate::ReplayBuffer;
-use common::ipc::{Cut, MAX_ACTORS};
+use common::cut::{Cut, MAX_ACTORS};
 use common::Transition;
 
 /// What one call of [`Assembler::accept`] did.

@@ -5,7 +5,8 @@
 
 use crate::episodes::Assembler;
 use crate::{snapshot, ReplayBuffer};
-use common::ipc::{self, Bus, ControlMsg, Cut, IpcError, Role, SnapshotDone};
+use common::cut::Cut;
+use common::ipc::{self, Bus, ControlMsg, IpcError, Role, SnapshotDone};
 use common::{checkpoints, seeds, Config, Transition};
 use std::time::{Duration, Instant};
 

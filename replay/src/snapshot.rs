@@ -5,7 +5,7 @@
 
 use crate::ReplayBuffer;
 use anyhow::Context;
-use common::ipc::{Cut, MAX_ACTORS};
+use common::cut::{Cut, MAX_ACTORS};
 use common::transition::{Acting, MAX_ACTION, MAX_STATE, MAX_TERMS, MAX_Z, SKILL_DIM};
 use common::{Rng, Transition};
 use std::io::{BufReader, BufWriter, Read, Write};

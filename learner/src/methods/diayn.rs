@@ -5,13 +5,11 @@
 //! recomputed with the current discriminator at every update (never stored), scaled by
 //! lambda_D. DIAYN+z also feeds z to policy and critics.
 
-use super::{
-    agent_state, export, load_agent, restore, temperature, ExportedPolicy, Learner, Stats,
-};
+use super::{agent_state, export, load_agent, restore, temperature, Learner, PolicyWeights, Stats};
+use crate::agent::SacAgent;
 use crate::batch::{input, Batch, Dims};
 use crate::nets::{standard_normal_log_prob, Discriminator};
 use crate::optim::Adam;
-use crate::sac::SacAgent;
 use common::config::{Config, TemperatureSetting};
 use common::Rng;
 use std::collections::BTreeMap;
@@ -131,7 +129,7 @@ impl Learner for Diayn {
         stats
     }
 
-    fn policies(&self) -> Vec<ExportedPolicy> {
+    fn policies(&self) -> Vec<PolicyWeights> {
         vec![export(&self.agent)]
     }
 

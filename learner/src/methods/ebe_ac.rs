@@ -18,9 +18,9 @@
 //!   6. Polyak averaging of both target critics.
 
 use super::diayn::Skills;
-use super::{agent_state, export, load_agent, temperature, ExportedPolicy, Learner, Stats};
+use super::{agent_state, export, load_agent, temperature, Learner, PolicyWeights, Stats};
+use crate::agent::{Bonus, SacAgent, Sampled};
 use crate::batch::{input, Batch, Dims};
-use crate::sac::{Bonus, SacAgent, Sampled};
 use common::config::{Config, MiEstimator, Schedule, TemperatureSetting};
 use common::Rng;
 use std::collections::BTreeMap;
@@ -28,9 +28,9 @@ use tch::{Kind, Tensor};
 
 pub struct EbeAc {
     /// pi_s on s (and k with DIAYN).
-    plain: SacAgent,
+    pi_s: SacAgent,
     /// pi_z on (s, z) (and k with DIAYN).
-    heur: SacAgent,
+    pi_z: SacAgent,
     skills: Option<Skills>,
     epsilon: Schedule,
     eps_now: f64,
@@ -44,8 +44,8 @@ impl EbeAc {
         let k = if with_skills { d.skill } else { 0 };
         let w_s = temperature(cfg, TemperatureSetting::Auto, d.action);
         let w_z = temperature(cfg, cfg.ebe.w_z, d.action);
-        let plain = SacAgent::new(d.state + k, d.action, &cfg.network, &cfg.algo, w_s, rng);
-        let heur = SacAgent::new(
+        let pi_s = SacAgent::new(d.state + k, d.action, &cfg.network, &cfg.algo, w_s, rng);
+        let pi_z = SacAgent::new(
             d.state + d.z + k,
             d.action,
             &cfg.network,
@@ -54,8 +54,8 @@ impl EbeAc {
             rng,
         );
         Self {
-            plain,
-            heur,
+            pi_s,
+            pi_z,
             skills: with_skills.then(|| Skills::new(cfg, d, rng)),
             eps_now: cfg.ebe.epsilon.at(0.0),
             epsilon: cfg.ebe.epsilon.clone(),
@@ -74,13 +74,13 @@ impl EbeAc {
 ///   kl:      i = log N_z - log N_s,  di/dlog N_z = 1,  di/du = (u - mu_s) / sigma_s^2.
 /// (The tanh corrections of both densities are the same function of u and cancel.)
 pub fn information(
-    plain: &SacAgent,
+    pi_s: &SacAgent,
     estimator: MiEstimator,
     eps: f64,
     x_s: &Tensor,
     s: Sampled,
 ) -> Bonus {
-    let (mean, log_std) = plain.gaussian(x_s);
+    let (mean, log_std) = pi_s.gaussian(x_s);
     let rows = s.log_n.len();
     let n = s.u.len() / rows.max(1);
     let (log_keep, log_eps) = ((1.0 - eps).ln() as f32, eps.ln() as f32);
@@ -144,26 +144,26 @@ impl Learner for EbeAc {
         };
 
         // 1. SAC step of Q_s, pi_s, w_s.
-        let v2_s = self.plain.soft_target_value(&x_s2, |_| None);
-        let y_s = self.plain.td_target(&reward, &b.not_done, &v2_s);
-        let (critic_loss, mean_q) = self.plain.update_critic(&x_s, &b.a, &y_s);
-        let (actor_loss, log_prob) = self.plain.update_policy(&x_s, |_| None);
-        self.plain.temperature.update(log_prob);
+        let v2_s = self.pi_s.soft_target_value(&x_s2, |_| None);
+        let y_s = self.pi_s.td_target(&reward, &b.not_done, &v2_s);
+        let (critic_loss, mean_q) = self.pi_s.update_critic(&x_s, &b.a, &y_s);
+        let (actor_loss, log_prob) = self.pi_s.update_policy(&x_s, |_| None);
+        self.pi_s.temperature.update(log_prob);
 
         // 2. Q_z with the information bonus in its soft value:
         //    v_z(s') = min_j Qbar_z^j(s', z', a') + beta i(s', a') - w_z log pi_z(a'|s', z').
-        let (plain, estimator, eps, beta) = (&self.plain, self.estimator, self.eps_now, self.beta);
-        let v2_z = self.heur.soft_target_value(&x_z2, |next| {
-            let i = information(plain, estimator, eps, &x_s2, next);
+        let (pi_s, estimator, eps, beta) = (&self.pi_s, self.estimator, self.eps_now, self.beta);
+        let v2_z = self.pi_z.soft_target_value(&x_z2, |next| {
+            let i = information(pi_s, estimator, eps, &x_s2, next);
             Some(i.value.iter().map(|v| beta as f32 * v).collect())
         });
-        let y_z = self.heur.td_target(&reward, &b.not_done, &v2_z);
-        let (critic_z_loss, mean_q_z) = self.heur.update_critic(&x_z, &b.a, &y_z);
+        let y_z = self.pi_z.td_target(&reward, &b.not_done, &v2_z);
+        let (critic_z_loss, mean_q_z) = self.pi_z.update_critic(&x_z, &b.a, &y_z);
 
         // 3. pi_z maximizes Q_z + beta i - w_z log pi_z.
         let mut mi = 0.0;
-        let (actor_z_loss, log_prob_z) = self.heur.update_policy(&x_z, |sample| {
-            let mut i = information(plain, estimator, eps, &x_s, sample);
+        let (actor_z_loss, log_prob_z) = self.pi_z.update_policy(&x_z, |sample| {
+            let mut i = information(pi_s, estimator, eps, &x_s, sample);
             mi = i.value.iter().map(|&v| v as f64).sum::<f64>() / i.value.len().max(1) as f64;
             let beta = beta as f32;
             for v in i.value.iter_mut().chain(&mut i.d_u).chain(&mut i.d_log_n) {
@@ -173,24 +173,24 @@ impl Learner for EbeAc {
         });
 
         // 4. w_z.
-        self.heur.temperature.update(log_prob_z);
+        self.pi_z.temperature.update(log_prob_z);
 
         // 5. (second half) The discriminator.
         let disc_loss = self.skills.as_mut().map(|sk| sk.update(b));
 
         // 6. Targets.
-        self.plain.update_target();
-        self.heur.update_target();
+        self.pi_s.update_target();
+        self.pi_z.update_target();
 
         let mut stats = vec![
             ("critic_loss", critic_loss),
             ("actor_loss", actor_loss),
-            ("temperature", self.plain.temperature.value()),
+            ("temperature", self.pi_s.temperature.value()),
             ("mean_q", mean_q),
             ("log_prob", log_prob),
             ("critic_z_loss", critic_z_loss),
             ("actor_z_loss", actor_z_loss),
-            ("temperature_z", self.heur.temperature.value()),
+            ("temperature_z", self.pi_z.temperature.value()),
             ("mean_q_z", mean_q_z),
             ("log_prob_z", log_prob_z),
             ("mi", mi),
@@ -203,14 +203,14 @@ impl Learner for EbeAc {
         stats
     }
 
-    fn policies(&self) -> Vec<ExportedPolicy> {
-        vec![export(&self.plain), export(&self.heur)]
+    fn policies(&self) -> Vec<PolicyWeights> {
+        vec![export(&self.pi_s), export(&self.pi_z)]
     }
 
     fn state(&self) -> Vec<(String, Tensor)> {
         let mut out = Vec::new();
-        agent_state("pi_s", &self.plain, &mut out);
-        agent_state("pi_z", &self.heur, &mut out);
+        agent_state("pi_s", &self.pi_s, &mut out);
+        agent_state("pi_z", &self.pi_z, &mut out);
         if let Some(sk) = &self.skills {
             sk.state(&mut out);
         }
@@ -218,8 +218,8 @@ impl Learner for EbeAc {
     }
 
     fn load(&mut self, state: &BTreeMap<String, Tensor>) -> anyhow::Result<()> {
-        load_agent("pi_s", &mut self.plain, state)?;
-        load_agent("pi_z", &mut self.heur, state)?;
+        load_agent("pi_s", &mut self.pi_s, state)?;
+        load_agent("pi_z", &mut self.pi_z, state)?;
         match &mut self.skills {
             Some(sk) => sk.load(state),
             None => Ok(()),
@@ -262,7 +262,7 @@ mod tests {
             let u = random(&mut rng, 512 * 2, 5.0);
             let log_n = random(&mut rng, 512, 20.0);
             let i = information(
-                &e.plain,
+                &e.pi_s,
                 MiEstimator::Mixture,
                 eps,
                 &x_s,
@@ -295,7 +295,7 @@ mod tests {
             let u = random(&mut rng, 16, 1.0);
             let log_n = random(&mut rng, 8, 1.0);
             let at = |u: &[f32], l: &[f32]| {
-                information(&e.plain, estimator, 0.1, &x_s, Sampled { u, log_n: l })
+                information(&e.pi_s, estimator, 0.1, &x_s, Sampled { u, log_n: l })
             };
             let base = at(&u, &log_n);
             let h = 1e-2f32;
@@ -329,19 +329,19 @@ mod tests {
         let mut rng = Rng::new(4);
         let x_s = Tensor::from_slice(&random(&mut rng, 64 * 6, 1.0)).view([64, 6]);
         let x_z = Tensor::from_slice(&random(&mut rng, 64 * 9, 1.0)).view([64, 9]);
-        let (pi_s, pi_z) = (
-            e.plain.policy.net.params.copy(),
-            e.heur.policy.net.params.copy(),
+        let (before_s, before_z) = (
+            e.pi_s.policy.net.params.copy(),
+            e.pi_z.policy.net.params.copy(),
         );
-        let plain = &e.plain;
-        e.heur.update_policy(&x_z, |s| {
-            Some(information(plain, MiEstimator::Mixture, 0.1, &x_s, s))
+        let pi_s = &e.pi_s;
+        e.pi_z.update_policy(&x_z, |s| {
+            Some(information(pi_s, MiEstimator::Mixture, 0.1, &x_s, s))
         });
         assert!(
-            e.plain.policy.net.params.equal(&pi_s),
+            e.pi_s.policy.net.params.equal(&before_s),
             "pi_s untouched by pi_z's bonus"
         );
-        assert!(!e.heur.policy.net.params.equal(&pi_z), "pi_z moved");
+        assert!(!e.pi_z.policy.net.params.equal(&before_z), "pi_z moved");
     }
 
     #[test]

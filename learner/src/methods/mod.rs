@@ -6,11 +6,11 @@ pub mod ebe_ac;
 pub mod normalize;
 pub mod sac;
 
+use crate::agent::SacAgent;
 use crate::batch::{Batch, Dims};
 use crate::optim::{ScalarAdam, Temperature};
-use crate::sac::SacAgent;
 use common::config::{Config, Method, TemperatureSetting};
-use common::policy::PolicyLayout;
+use common::policy::PolicyWeights;
 use common::Rng;
 use std::collections::BTreeMap;
 use tch::Tensor;
@@ -18,19 +18,12 @@ use tch::Tensor;
 /// Named scalars of one gradient step (losses, temperatures, Q, MI term, ...).
 pub type Stats = Vec<(&'static str, f64)>;
 
-/// A policy as actors receive it: its layout and flat weights.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ExportedPolicy {
-    pub layout: PolicyLayout,
-    pub weights: Vec<f32>,
-}
-
 /// A learning method: gradient steps on batches, and the policies it acts with.
 pub trait Learner {
     /// One gradient step on one batch.
     fn update(&mut self, batch: &Batch) -> Stats;
     /// The acting policies, the deployed one first (EBE-AC: pi_s, then pi_z).
-    fn policies(&self) -> Vec<ExportedPolicy>;
+    fn policies(&self) -> Vec<PolicyWeights>;
     /// Every tensor that defines the learner's state (networks, targets, optimizer moments,
     /// temperatures, step counters), by name.
     fn state(&self) -> Vec<(String, Tensor)>;
@@ -71,11 +64,11 @@ pub fn build(cfg: &Config, dims: Dims, seed: u64) -> Box<dyn Learner> {
 }
 
 /// The flat weights of an agent's policy.
-pub fn export(agent: &SacAgent) -> ExportedPolicy {
+pub fn export(agent: &SacAgent) -> PolicyWeights {
     // Never an empty vector in place of weights that cannot be read: actors would get it.
     let weights = Vec::<f32>::try_from(&agent.policy.net.params.detach())
         .expect("the policy's parameters are one f32 tensor");
-    ExportedPolicy {
+    PolicyWeights {
         layout: agent.policy.layout(),
         weights,
     }

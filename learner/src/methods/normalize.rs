@@ -4,7 +4,7 @@
 //! in front of their weights so that the actors' pure-Rust policy applies the same
 //! transform (`common::policy`). DIAYN skills pass unchanged. Wraps any method.
 
-use super::{saved, ExportedPolicy, Learner, Stats};
+use super::{saved, Learner, PolicyWeights, Stats};
 use crate::batch::{Batch, Dims};
 use common::config::Method;
 use common::policy::{Inputs, NORM_CLIP};
@@ -171,7 +171,7 @@ impl Learner for Normalized {
         self.inner.update(&normalized)
     }
 
-    fn policies(&self) -> Vec<ExportedPolicy> {
+    fn policies(&self) -> Vec<PolicyWeights> {
         self.inner
             .policies()
             .into_iter()
@@ -181,7 +181,7 @@ impl Learner for Normalized {
                 weights.extend(p.weights);
                 let mut layout = p.layout;
                 layout.normalized = true;
-                ExportedPolicy { layout, weights }
+                PolicyWeights { layout, weights }
             })
             .collect()
     }

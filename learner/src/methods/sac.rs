@@ -6,9 +6,9 @@
 //!   policy:   min w log pi(a~|x) - min_j Q_j(x, a~),  a~ ~ pi(.|x) reparameterized
 //!   temperature: min -log w (log pi(a~|x) - |A|);  targets: Polyak with tau.
 
-use super::{agent_state, export, load_agent, temperature, ExportedPolicy, Learner, Stats};
+use super::{agent_state, export, load_agent, temperature, Learner, PolicyWeights, Stats};
+use crate::agent::SacAgent;
 use crate::batch::{input, Batch, Dims};
-use crate::sac::SacAgent;
 use common::config::{Config, TemperatureSetting};
 use common::Rng;
 use std::collections::BTreeMap;
@@ -48,7 +48,7 @@ impl Learner for Sac {
             .named()
     }
 
-    fn policies(&self) -> Vec<ExportedPolicy> {
+    fn policies(&self) -> Vec<PolicyWeights> {
         vec![export(&self.agent)]
     }
 
