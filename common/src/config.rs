@@ -73,7 +73,7 @@ pub struct EnvConfig {
     /// Simulated seconds per env step (R: 0.05 s, a 20 Hz controller).
     pub control_dt: f32,
     /// Physics substeps per env step (R: 4, i.e. 80 Hz: the fewest that keep the
-    /// expert's success rates and the grasp, see the README's env benchmark).
+    /// expert's success rates and the grasp, see docs/measurements.md).
     pub substeps: u32,
     /// Rapier solver iterations per substep (R: 4; 2 are 40 % faster but let a held cube slip; the
     /// multibody's mass matrix, not the contacts, dominates the cost).
@@ -84,8 +84,8 @@ pub struct EnvConfig {
     /// Subtracted from the reward of the step on which a failure ends the episode (R, not
     /// in the paper: 0). The paper's per-step rewards are negative distances, so ending an
     /// episode early by pushing the cube pays; a penalty above what a whole episode of
-    /// them costs (Pick-and-Lift: ~1.6 per step, ~165) takes that away (README, "Failure
-    /// penalty": 100 only delays the collapse, 200 holds).
+    /// them costs (Pick-and-Lift: ~1.6 per step, ~165) takes that away
+    /// (docs/measurements.md, "Failure penalty": 100 only delays the collapse, 200 holds).
     pub failure_penalty: f32,
     /// Added to the reward of every step (R, not in the paper: 0); the reward terms in
     /// `episodes.csv` stay the paper's. A negative offset makes every step cost, so that
