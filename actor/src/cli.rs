@@ -134,7 +134,7 @@ fn render_episode(
     };
     let task = ur3_task(&cfg)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let mut env = Ur3Env::new(task, cfg.env.task_rules());
+    let mut env = Ur3Env::new(task, cfg.env.task_rules(task));
     let seed = common::seeds::eval_seed(cfg.run.seed, episode);
     let mut obs = env.reset(seed);
     let mut files = Vec::new();
@@ -155,7 +155,7 @@ fn render_episode(
     };
     let mut strip = vec![(0.0, render::snapshot(env.scene()))];
     let mut animation = vec![labelled(&env, 0)];
-    let max = cfg.env.task_rules().max_steps;
+    let max = cfg.env.task_rules(cfg.run.task).max_steps;
     let mut action = vec![0.0f32; env.spec().action_dim];
     for t in 1..=max {
         match &mut policy {

@@ -28,6 +28,14 @@ impl Task {
             Task::Pendulum => "pendulum",
         }
     }
+
+    /// The task's own episode length: the paper's 100 steps (B.3), Gym's 200 for Pendulum.
+    pub fn episode_steps(self) -> u32 {
+        match self {
+            Task::PickAndLift | Task::PickAndDrag => 100,
+            Task::Pendulum => 200,
+        }
+    }
 }
 
 /// The whole configuration of a run; each field is one TOML section.
@@ -68,7 +76,8 @@ impl Default for RunConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EnvConfig {
-    /// Episode time limit in env steps (paper B.3: 100). Reaching it is a truncation.
+    /// Episode time limit in env steps (paper B.3: 100; `configs/pendulum/` set Gym's
+    /// 200). Reaching it is a time-out.
     pub max_steps: u32,
     /// Simulated seconds per env step (R: 0.05 s, a 20 Hz controller).
     pub control_dt: f32,
@@ -111,13 +120,14 @@ pub struct EnvConfig {
 }
 
 impl EnvConfig {
-    /// This config with the task's own episode rules and the paper's reward, as every
-    /// evaluation uses them: the time limit of 100 steps, the pushing rule, no offset and
-    /// no penalty. The simulation, the action space and the observation stay.
-    pub fn task_rules(&self) -> EnvConfig {
+    /// This config with `task`'s own episode rules and the paper's reward, as every
+    /// evaluation uses them: the task's time limit (100 steps; Pendulum 200), the pushing
+    /// rule, no offset and no penalty. The simulation, the action space and the
+    /// observation stay.
+    pub fn task_rules(&self, task: Task) -> EnvConfig {
         let paper = EnvConfig::default();
         EnvConfig {
-            max_steps: paper.max_steps,
+            max_steps: task.episode_steps(),
             push_terminates: paper.push_terminates,
             reward_offset: paper.reward_offset,
             success_scale: paper.success_scale,

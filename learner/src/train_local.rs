@@ -81,7 +81,7 @@ pub fn evaluate(
     seed: u64,
 ) -> anyhow::Result<EvalReport> {
     // The task's own rules, whatever the training config changed (docs/learnable.md).
-    let mut env = env::make(cfg.run.task, &cfg.env.task_rules());
+    let mut env = env::make(cfg.run.task, &cfg.env.task_rules(cfg.run.task));
     let spec = env.spec().clone();
     let mut agent = Agent::new(cfg, &spec);
     agent.set_weights(0, policies)?;

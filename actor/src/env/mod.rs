@@ -94,7 +94,7 @@ pub trait Env {
 /// The env of `task` with the simulation settings of `cfg`.
 pub fn make(task: Task, cfg: &EnvConfig) -> Box<dyn Env> {
     match task {
-        Task::Pendulum => Box::new(pendulum::Pendulum::new()),
+        Task::Pendulum => Box::new(pendulum::Pendulum::with_max_steps(cfg.max_steps)),
         Task::PickAndLift | Task::PickAndDrag => Box::new(ur3::Ur3Env::new(task, cfg.clone())),
     }
 }

@@ -16,6 +16,7 @@ pub const DT: f64 = 0.05;
 pub const G: f64 = 10.0;
 pub const MASS: f64 = 1.0;
 pub const LENGTH: f64 = 1.0;
+/// Gym's episode length, the default (`env.max_steps` sets another).
 pub const EPISODE_STEPS: u32 = 200;
 
 const TERMS: &[&str] = &["angle", "velocity", "torque"];
@@ -35,7 +36,13 @@ impl Default for Pendulum {
 }
 
 impl Pendulum {
+    /// Episodes of Gym's 200 steps.
     pub fn new() -> Self {
+        Self::with_max_steps(EPISODE_STEPS)
+    }
+
+    /// Episodes of `max_steps` steps (`env.max_steps`), then a time-out.
+    pub fn with_max_steps(max_steps: u32) -> Self {
         Self {
             spec: EnvSpec {
                 task: Task::Pendulum,
@@ -43,7 +50,7 @@ impl Pendulum {
                 z_dim: 2,
                 action_dim: 1,
                 term_names: TERMS,
-                max_steps: EPISODE_STEPS,
+                max_steps,
                 timeout_terminal: false,
             },
             theta: 0.0,
@@ -105,7 +112,7 @@ impl Env for Pendulum {
         self.theta_dot = (self.theta_dot + acc * DT).clamp(-MAX_SPEED, MAX_SPEED);
         self.theta += self.theta_dot * DT;
         self.t += 1;
-        let outcome = if self.t >= EPISODE_STEPS {
+        let outcome = if self.t >= self.spec.max_steps {
             Outcome::TimeOut
         } else {
             Outcome::Running
@@ -148,6 +155,25 @@ mod tests {
             assert_eq!(s.outcome.is_truncated(), t == EPISODE_STEPS);
             assert!(!s.outcome.is_terminal());
         }
+    }
+
+    #[test]
+    fn the_configured_episode_length_is_the_one_that_runs() {
+        // Issue: a Pendulum run's resolved config said max_steps = 100 and ran 200.
+        let mut cfg = common::config::EnvConfig {
+            max_steps: 50,
+            ..Default::default()
+        };
+        let mut p = super::super::make(Task::Pendulum, &cfg);
+        p.reset(1);
+        let steps = (1..).find(|_| p.step(&[0.0]).outcome.is_truncated());
+        assert_eq!(steps, Some(50));
+        cfg.max_steps = 100;
+        let rules = cfg.task_rules(Task::Pendulum);
+        assert_eq!(
+            rules.max_steps, EPISODE_STEPS,
+            "evaluation: the task's own 200"
+        );
     }
 
     #[test]
