@@ -175,7 +175,9 @@ while kill -0 "$learner_pid" 2> /dev/null; do
       stop_all
     fi
   done
-  sleep 0.5
+  # A terminal's Ctrl-C reaches this sleep too: under set -e its exit status would end the
+  # script before the learner has saved.
+  sleep 0.5 || true
 done
 status=0
 wait "$learner_pid" || status=$?
@@ -189,9 +191,9 @@ fi
 for k in "${!pids[@]}"; do
   pid=${pids[$k]}
   [[ $pid == 0 ]] && continue
-  for _ in $(seq 25); do kill -0 "$pid" 2> /dev/null || break; sleep 0.2; done
+  for _ in $(seq 25); do kill -0 "$pid" 2> /dev/null || break; sleep 0.2 || true; done
   kill -TERM "$pid" 2> /dev/null || true
-  for _ in $(seq 15); do kill -0 "$pid" 2> /dev/null || break; sleep 0.2; done
+  for _ in $(seq 15); do kill -0 "$pid" 2> /dev/null || break; sleep 0.2 || true; done
   kill -KILL "$pid" 2> /dev/null || true
   status=0
   wait "$pid" || status=$?
@@ -212,5 +214,8 @@ if [[ -f $run_dir/counters/learner.json ]]; then
   echo "replay:  $(cat "$run_dir/counters/replay.json" 2> /dev/null)"
 fi
 echo "results in $run_dir"
+if [[ $interrupted == 1 || $failed == 1 ]] && [[ -f $run_dir/checkpoints/latest ]]; then
+  echo "go on with: deploy/local.sh --resume $run_dir"
+fi
 if [[ $failed == 0 && $interrupted == 1 ]]; then exit 130; fi
 exit $failed

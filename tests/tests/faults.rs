@@ -2,6 +2,7 @@
 //! killed with `kill -9` is restarted and the run goes on; a dead replay stops the whole
 //! run and the launcher names it.
 
+use std::os::unix::process::CommandExt;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use tests::{texts, unique, workspace_root};
@@ -508,5 +509,73 @@ fn a_stalled_actor_is_named_and_the_run_is_saved() {
     check.arg("resume-check").arg(&dir);
     let out = tests::run(check, Duration::from_secs(60));
     assert!(out.status.success(), "{}", texts(&out).1);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn ctrl_c_from_a_terminal_saves_the_run_and_says_how_to_go_on() {
+    // Issue: a terminal's Ctrl-C (SIGINT to the whole foreground process group) also
+    // killed the launcher's `sleep`, and under `set -e` the launcher exited before the
+    // learner had saved: no counters, no results path, no resume hint.
+    let id = unique("terminal");
+    let root = workspace_root();
+    let mut c = Command::new(root.join("deploy/local.sh"));
+    c.args([
+        "1",
+        "--config",
+        "configs/pendulum/sac.toml",
+        "--run-id",
+        &id,
+    ])
+    .args(["--set", "train.total_env_steps=1000000"])
+    .args(["--set", "train.checkpoint_every=5"])
+    .current_dir(&root)
+    .stdin(Stdio::null())
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped());
+    // A session and process group of its own, as a terminal gives a job.
+    // SAFETY: setsid(2) between fork and exec, async-signal-safe.
+    unsafe {
+        c.pre_exec(|| {
+            if libc::setsid() < 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let child = await_first_checkpoint(c.spawn().expect("launch"), &id);
+    let pid = child.id() as i32;
+    // Never signal a group that is not the launcher's own (it would reach this test).
+    assert_eq!(
+        unsafe { libc::getpgid(pid) },
+        pid,
+        "the launcher leads its group"
+    );
+    unsafe { libc::kill(-pid, libc::SIGINT) };
+    let (code, stdout, stderr) = finish(child, &id);
+    assert_eq!(code, Some(130), "{stderr}");
+    let dir = run_dir(&id);
+    assert!(
+        stdout.contains(&format!("results in {}", dir.display()))
+            && stdout.contains(&format!(
+                "go on with: deploy/local.sh --resume {}",
+                dir.display()
+            )),
+        "{stdout}"
+    );
+    let learner = json(dir.join("counters/learner.json"));
+    let report = json(dir.join("report.json"));
+    assert_eq!(
+        learner["episodes"], report["episodes"],
+        "{learner} {report}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.join("checkpoints/latest")).unwrap(),
+        format!("{:010}", report["episodes"].as_u64().unwrap()),
+        "saved as it stood"
+    );
+    for what in ["replay run", "learner run", "actor run"] {
+        assert!(pid_of(&id, what).is_none(), "{what} is still running");
+    }
     std::fs::remove_dir_all(&dir).ok();
 }
