@@ -75,17 +75,6 @@ common=(--config "$config" "${sets[@]}"
 if [[ -z $resume && -e $run_dir/config.toml ]]; then
   bad "$run_dir: a run with this id exists: choose another --run-id, or go on with it: --resume $run_dir"
 fi
-# One launch per run directory: an flock on $run_dir/.lock, held by this script and, by
-# inheritance (EBE_RUN_LOCK_FD), by every process it starts, until the last one exits; the
-# kernel drops it when they die, so a kill -9 leaves no stale lock.
-mkdir -p "$run_dir/logs"
-exec 9>> "$run_dir/.lock"
-if ! flock -n 9; then
-  bad "$run_dir: in use by another launch (pid $(head -c 20 "$run_dir/.lock" 2> /dev/null)): nothing was started or written; wait for it or stop it first"
-fi
-echo $$ > "$run_dir/.lock"
-export EBE_RUN_LOCK_FD=9
-cd "$root"
 # The process generation each actor goes on with (0 for a new run).
 if [[ -n $resume ]]; then
   mapfile -t first_gens < <("$bin/learner" resume-check "$run_dir" "${sets[@]}")
@@ -96,6 +85,20 @@ else
   mode=()
 fi
 actors=${#first_gens[@]}
+
+# Everything checked (read only so far). One launch per run directory: an flock on
+# $run_dir/.lock, held by this script and, by inheritance (EBE_RUN_LOCK_FD), by every
+# process it starts, until the last one exits; the kernel drops it when they die, so a
+# kill -9 leaves no stale lock.
+mkdir -p "$run_dir"
+exec 9>> "$run_dir/.lock"
+if ! flock -n 9; then
+  bad "$run_dir: in use by another launch (pid $(head -c 20 "$run_dir/.lock" 2> /dev/null)): nothing was started or written; wait for it or stop it first"
+fi
+echo $$ > "$run_dir/.lock"
+export EBE_RUN_LOCK_FD=9
+mkdir -p "$run_dir/logs"
+cd "$root"
 
 names=()
 logs=()
