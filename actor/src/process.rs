@@ -129,10 +129,6 @@ pub fn counters_name(actor: u32, generation: u8) -> String {
     }
 }
 
-/// How often the counters are written while the actor runs (a killed actor leaves the
-/// last of them).
-const COUNTERS_EVERY: Duration = Duration::from_secs(2);
-
 /// Runs actor `actor` of the run of `cfg` until the learner's shutdown.
 pub fn run(cfg: &Config, actor: u32, generation: u8) -> anyhow::Result<ActorCounters> {
     ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
@@ -174,7 +170,7 @@ pub fn run(cfg: &Config, actor: u32, generation: u8) -> anyhow::Result<ActorCoun
     // The next episode: known with the first weights, whose header says where a resumed
     // run goes on (after the episodes its checkpoint holds), else 0.
     let mut next: Option<u64> = None;
-    let mut counters_written = Instant::now();
+    let mut counters_file = common::counters::Periodic::new(counters_name(actor, generation));
     loop {
         // The newest weights; in sync mode, wait until the learner has caught up.
         let since = Instant::now();
@@ -274,15 +270,7 @@ pub fn run(cfg: &Config, actor: u32, generation: u8) -> anyhow::Result<ActorCoun
             return Ok(c);
         }
         let _ = wake_learner.notify();
-        if counters_written.elapsed() > COUNTERS_EVERY {
-            counters_written = Instant::now();
-            if let Err(e) = serde_json::to_string(&c)
-                .map_err(anyhow::Error::from)
-                .and_then(|j| Ok(cfg.write_counters(&counters_name(actor, generation), &j)?))
-            {
-                tracing::warn!("actor {actor}: writing its counters: {e:#}");
-            }
-        }
+        counters_file.tick(cfg, || &c);
     }
 }
 

@@ -7,6 +7,7 @@
 pub mod checkpoints;
 pub mod cli;
 pub mod config;
+pub mod counters;
 pub mod cut;
 pub mod ipc;
 pub mod policy;

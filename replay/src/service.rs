@@ -15,9 +15,6 @@ const SIGNAL_GRACE: Duration = Duration::from_secs(20);
 /// After a termination signal, how long the learner may stay silent before replay takes it
 /// for gone and ends (a live learner finishing its update block asks every few ms).
 const SIGNAL_LEARNER_SILENCE: Duration = Duration::from_secs(3);
-/// How often the counters are written while the process runs (a killed process leaves
-/// the last of them).
-const COUNTERS_EVERY: Duration = Duration::from_secs(2);
 
 /// What the replay process counted; `inserted - len` were evicted (FIFO), and
 /// `discarded` were the steps of episodes that never completed (an actor killed between
@@ -122,7 +119,7 @@ pub fn run(cfg: &Config, slow: Duration, resume: bool) -> anyhow::Result<ReplayC
     // The learner's last word (a request or a control message) and whether it started the run.
     let mut learner_heard = Instant::now();
     let mut started = false;
-    let mut counters_written = Instant::now();
+    let mut counters_file = common::counters::Periodic::new("replay");
     loop {
         drain(&mut buffer, &mut episodes, &mut c)?;
         while let Some(request) = server
@@ -214,16 +211,10 @@ pub fn run(cfg: &Config, slow: Duration, resume: bool) -> anyhow::Result<ReplayC
             "replay: no word from the learner for {:?} (twice runtime.peer_timeout): it is gone",
             2 * timeout
         );
-        if counters_written.elapsed() > COUNTERS_EVERY {
-            counters_written = Instant::now();
-            c.len = buffer.len();
-            if let Err(e) = serde_json::to_string(&c)
-                .map_err(anyhow::Error::from)
-                .and_then(|j| Ok(cfg.write_counters("replay", &j)?))
-            {
-                tracing::warn!("replay: writing its counters: {e:#}");
-            }
-        }
+        counters_file.tick(cfg, || ReplayCounters {
+            len: buffer.len(),
+            ..c.clone()
+        });
         ipc::wait(&listener, Duration::from_millis(100));
     }
     c.len = buffer.len();
