@@ -2,12 +2,12 @@
 //! streams; a resumed one goes on after the episodes in the learner's checkpoint). Steps its env with the pure-Rust policy on the newest
 //! weights (picked up at episode start, or at every step with
 //! `runtime.mid_episode_weights`), publishes every transition to replay in slices
-//! and an episode summary to the learner, and in sync mode waits while its backlog of
-//! episodes the learner has not yet trained on exceeds `runtime.max_backlog`.
+//! and an episode summary to the learner, and waits while its backlog of episodes the
+//! learner has not yet trained on exceeds `runtime.max_backlog` (both modes: the rate
+//! limiter's error buffer).
 
 use crate::acting::{run_episode, Agent, EpisodeSummary};
 use crate::env;
-use common::config::Mode;
 use common::ipc::{self, Bus, ControlMsg, EpisodeMsg, Role, WeightsHeader, SLICE};
 use common::policy::PolicyWeights;
 use common::policy::{Inputs, PolicyLayout};
@@ -26,7 +26,7 @@ pub struct ActorCounters {
     /// Weight versions installed, and the newest acted with.
     pub weight_updates: u64,
     pub last_version: u64,
-    /// Seconds spent waiting for the learner (sync mode's backpressure).
+    /// Seconds spent waiting for the learner (the backlog bound's backpressure).
     pub waited_s: f64,
 }
 
@@ -172,7 +172,7 @@ pub fn run(cfg: &Config, actor: u32, generation: u8) -> anyhow::Result<ActorCoun
     let mut next: Option<u64> = None;
     let mut counters_file = common::counters::Periodic::new(counters_name(actor, generation));
     loop {
-        // The newest weights; in sync mode, wait until the learner has caught up.
+        // The newest weights; wait while the learner is more than the backlog behind.
         let since = Instant::now();
         loop {
             pick_up(&weights, &layouts, &mut agent, &mut header, &mut c)?;
@@ -190,9 +190,7 @@ pub fn run(cfg: &Config, actor: u32, generation: u8) -> anyhow::Result<ActorCoun
             if let Some(h) = header {
                 let trained = h.accounted.next_episode(actor, generation) as u64;
                 let episode = *next.get_or_insert(trained);
-                if cfg.runtime.mode == Mode::Async
-                    || episode <= trained + cfg.runtime.max_backlog as u64
-                {
+                if episode <= trained + cfg.runtime.max_backlog as u64 {
                     break;
                 }
             }
@@ -265,6 +263,7 @@ pub fn run(cfg: &Config, actor: u32, generation: u8) -> anyhow::Result<ActorCoun
             epsilon: summary.epsilon,
             closest: summary.closest,
             best_fingers: summary.best_fingers,
+            sent_ns: ipc::monotonic_ns(),
         };
         if ipc::publish_copy(&episodes, msg, 1, deadline, &stop)? == ipc::Sent::Stopped {
             return Ok(c);

@@ -515,22 +515,31 @@ impl Default for TrainConfig {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Mode {
-    /// Every episode end gets its gradient steps; actors wait when their backlog of
-    /// episodes not yet trained on exceeds `max_backlog`.
+    /// One episode end at a time, in the order the actors sent them: its gradient steps,
+    /// then new weights.
     Sync,
-    /// Actors never wait; the learner trains once per batch of pending episode ends.
+    /// Every pending episode end at once, in send order: each its gradient steps (at
+    /// `samples_per_insert`, if set), then new weights once.
     Async,
 }
+
+/// Most episodes an actor may run ahead of the learner (`runtime.max_backlog`).
+pub const MAX_BACKLOG: u32 = 256;
 
 /// The distributed runtime (actors, replay and learner as processes over iceoryx2).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RuntimeConfig {
     pub mode: Mode,
-    /// Sync mode: episodes an actor may finish beyond those the learner has trained on
-    /// before it waits (0: strict lockstep, the next episode acts with the weights its
-    /// last episode produced).
+    /// The rate limiter's error buffer, both modes: episodes an actor may finish beyond
+    /// those the learner has trained on before it waits (0: strict lockstep, the next
+    /// episode acts with the weights its last episode produced).
     pub max_backlog: u32,
+    /// Async mode: the replay ratio as Reverb and Acme state it, times each transition is
+    /// sampled on average; an episode of `n` steps gets `n * samples_per_insert /
+    /// algo.batch_size` gradient steps (fractions carried). 0: `algo.gradient_steps` per
+    /// episode, as in sync mode.
+    pub samples_per_insert: f64,
     /// Number of actor processes.
     pub actors: u32,
     /// Names the run's services and its directory; set by the launcher.
@@ -548,6 +557,7 @@ impl Default for RuntimeConfig {
         Self {
             mode: Mode::Sync,
             max_backlog: 1,
+            samples_per_insert: 0.0,
             actors: 1,
             run_id: "default".to_string(),
             mid_episode_weights: false,
@@ -872,6 +882,23 @@ impl Config {
             return Err(("runtime.run_id", format!("expected {want}")));
         }
         check(
+            r.max_backlog <= MAX_BACKLOG,
+            "runtime.max_backlog",
+            &format!(
+                "an integer in 0..={MAX_BACKLOG} (episodes an actor may run ahead of the learner)"
+            ),
+        )?;
+        check(
+            r.samples_per_insert >= 0.0 && r.samples_per_insert.is_finite(),
+            "runtime.samples_per_insert",
+            "a number >= 0 (0: algo.gradient_steps per episode)",
+        )?;
+        check(
+            r.samples_per_insert == 0.0 || r.mode == Mode::Async,
+            "runtime.samples_per_insert",
+            "0 in sync mode, which trains algo.gradient_steps per episode (set runtime.mode = \"async\" for a ratio per transition)",
+        )?;
+        check(
             r.peer_timeout > 0.0 && r.peer_timeout.is_finite(),
             "runtime.peer_timeout",
             "a positive number of seconds",
@@ -1104,6 +1131,17 @@ mod tests {
                 "curriculum.expert_start_max_steps=0",
                 "curriculum.expert_start_max_steps",
                 ">= 1",
+            ),
+            ("runtime.max_backlog=257", "runtime.max_backlog", "0..=256"),
+            (
+                "runtime.samples_per_insert=-1",
+                "runtime.samples_per_insert",
+                ">= 0",
+            ),
+            (
+                "runtime.samples_per_insert=128",
+                "runtime.samples_per_insert",
+                "sync mode",
             ),
         ] {
             let msg = Config::load(None, &[set.into()]).unwrap_err().to_string();

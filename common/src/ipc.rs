@@ -68,6 +68,21 @@ pub struct EpisodeMsg {
     /// The closest grasp-centre to object distance and the best r_fingers (UR3 tasks).
     pub closest: f64,
     pub best_fingers: f64,
+    /// When the actor sent it ([`monotonic_ns`]): the learner accounts episode ends of all
+    /// actors in this order.
+    pub sent_ns: u64,
+}
+
+/// CLOCK_MONOTONIC in nanoseconds: one clock for every process of a host, so send times
+/// of different actors compare.
+pub fn monotonic_ns() -> u64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the timespec it is given and nothing else.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut t) };
+    t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
 }
 
 /// What comes with the weights: their version, the layout, and the learner's progress.

@@ -3,10 +3,13 @@
 //! [`Trainer`] as train-local), then the weights for the actors. Runtime code only: the
 //! loss math is in `methods/`.
 //!
-//! Modes (`runtime.mode`): `sync` trains after every episode end in arrival order (actors
-//! wait past `runtime.max_backlog`, so the ratio is exactly `gradient_steps` per episode);
-//! `async` accounts every pending episode end but trains once per drain, so the ratio
-//! drops when the learner falls behind. Both measure the achieved ratio and policy lag.
+//! Episode ends are accounted across actors in the order they were sent, each with its
+//! gradient steps, until `train.total_env_steps`; an actor waits while more than
+//! `runtime.max_backlog` of its episodes are not trained on (the rate limiter's error
+//! buffer), so the ratio holds however fast the actors are. Modes (`runtime.mode`): `sync`
+//! publishes new weights after every episode end; `async` after all pending ones, and may
+//! set the ratio per transition (`runtime.samples_per_insert`). Both measure the achieved
+//! ratio and policy lag.
 
 use crate::train_local::{create_run_dir, TrainReport, Trainer};
 use actor::acting::EpisodeSummary;
@@ -17,7 +20,6 @@ use common::ipc::{self, Bus, ControlMsg, EpisodeMsg, Role, SnapshotRequest, Weig
 use common::policy::PolicyWeights;
 use common::transition::EpisodeId;
 use common::Config;
-use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 /// What the learner counted (over the whole run: a resumed learner goes on from its
@@ -38,8 +40,16 @@ pub struct LearnerCounters {
     /// Transitions sampled, and episodes accounted per actor.
     pub sampled: u64,
     pub per_actor_episodes: Vec<u64>,
-    /// Actor restarts seen (episodes from a new process generation).
+    /// Actor restarts seen (episodes from a new process generation), counted as their
+    /// episodes arrive.
     pub restarts: u64,
+    /// Episode ends that arrived when the budget was spent or the run stopped: played,
+    /// not trained on (at most `runtime.max_backlog` + 1 per actor).
+    pub unaccounted_episodes: u64,
+    pub unaccounted_env_steps: u64,
+    /// Async mode with `runtime.samples_per_insert`: the fraction of a gradient step
+    /// carried to the next episode end.
+    pub owed_steps: f64,
     /// Full checkpoints written by this learner process, and the run's resumptions.
     pub checkpoints: u64,
     pub resumed: u64,
@@ -163,8 +173,9 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
         &|| false,
     )?;
 
-    let mut pending: VecDeque<EpisodeMsg> = VecDeque::new();
-    let mut silence = Silence::new(cfg.runtime.actors as usize, timeout);
+    let mut pending: Vec<EpisodeMsg> = Vec::new();
+    let mut arrivals = Arrivals::new(cfg.runtime.actors as usize, &accounted, timeout);
+    let mut ratio = Ratio::of(cfg, c.owed_steps);
     let mut stalled = None;
     let result = (|| -> anyhow::Result<()> {
         while !trainer.done() {
@@ -176,14 +187,16 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
                 .receive()
                 .map_err(|e| anyhow::anyhow!("receive episodes: {e:?}"))?
             {
-                pending.push_back(*s.payload());
+                let msg = *s.payload();
+                c.restarts += arrivals.heard(&msg)?;
+                pending.push(msg);
             }
             if pending.is_empty() {
                 // A (re)started actor gets the newest weights and the start command from
                 // the services' history once the publishers see it.
                 let _ = weights.update_connections();
                 let _ = control.update_connections();
-                if let Some(who) = silence.check() {
+                if let Some(who) = arrivals.silence.check() {
                     // Nothing to train on and no actor talks: save, then stop naming them.
                     tracing::error!("learner: {who}: saving the run and stopping");
                     stalled = Some(who);
@@ -192,40 +205,27 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
                 ipc::wait(&listener, Duration::from_millis(100));
                 continue;
             }
-            // Sync: one episode end at a time; async: all pending, training once.
+            // Across actors in the order they were sent (one drain may return one
+            // publisher's whole queue first). Sync: one episode end, then new weights;
+            // async: every pending one, then new weights once.
+            pending.sort_by_key(|m| (m.sent_ns, m.actor));
             let take = match cfg.runtime.mode {
                 Mode::Sync => 1,
                 Mode::Async => pending.len(),
             };
-            for k in 0..take {
-                let msg = pending.pop_front().expect("pending episode");
+            for _ in 0..take {
+                let msg = pending.remove(0);
                 let a = msg.actor as usize;
-                anyhow::ensure!(
-                    a < cfg.runtime.actors as usize,
-                    "episode from unknown actor {a}"
-                );
-                silence.heard(a);
-                // A restarted actor (new generation) counts its episodes from zero; the
-                // episode its dead process had not finished was lost with it.
-                let before = accounted;
-                if accounted.add(EpisodeId {
+                accounted.add(EpisodeId {
                     actor: msg.actor,
                     generation: msg.generation as u8,
                     episode: msg.episode,
-                }) {
-                    c.restarts += 1;
-                    tracing::warn!(
-                        "actor {a} restarted (generation {}): {} episodes of generation {} are accounted, any unfinished one was dropped with its process",
-                        msg.generation,
-                        before.episodes[a],
-                        before.generations[a]
-                    );
-                }
+                });
                 c.per_actor_episodes[a] += 1;
                 let lag = trainer.counters().weight_version - msg.weight_version;
                 c.policy_lag_sum += lag;
                 c.max_policy_lag = c.max_policy_lag.max(lag);
-                let train = k + 1 == take;
+                let steps = ratio.steps(msg.length);
                 let mut sampler = Sampler {
                     bus: &bus,
                     client: &client,
@@ -234,7 +234,7 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
                     batch: trainer.replay_batch_size(),
                     timeout,
                     after: accounted,
-                    remaining: cfg.algo.gradient_steps,
+                    remaining: steps,
                     pending: None,
                 };
                 let replay_len = (trainer.counters().env_steps as usize + msg.length as usize)
@@ -243,13 +243,14 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
                     msg.actor,
                     &EpisodeSummary::from(&msg),
                     replay_len,
-                    train,
+                    steps,
                     |batch| {
                         sampler.next(batch)?;
                         c.sampled += batch.len() as u64;
                         Ok(())
                     },
                 )?;
+                c.owed_steps = ratio.owed;
                 if trainer.done() {
                     break;
                 }
@@ -267,6 +268,13 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
         }
         Ok(())
     })();
+    // Episode ends past the budget (or an interruption): played and in replay, not
+    // trained on; counted, so what the actors made adds up.
+    while let Ok(Some(s)) = episodes.receive() {
+        pending.push(*s.payload());
+    }
+    c.unaccounted_episodes += pending.len() as u64;
+    c.unaccounted_env_steps += pending.iter().map(|m| m.length as u64).sum::<u64>();
     let result = result.and_then(|()| match stalled {
         Some(who) => Err(anyhow::anyhow!(
             "learner: {who} (stopped or stalled?): the run is saved as it stood; go on with --resume"
@@ -298,6 +306,74 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
     let report = trainer.finish()?;
     c.wall_seconds = start.elapsed().as_secs_f64();
     Ok((report, c))
+}
+
+/// What the learner knows of each actor from its arriving episode ends: when it was last
+/// heard from, and its newest process generation.
+struct Arrivals {
+    silence: Silence,
+    generations: Vec<u32>,
+}
+
+impl Arrivals {
+    /// Generations start from those of `accounted` (a resumed run's checkpoint).
+    fn new(actors: usize, accounted: &Cut, timeout: Duration) -> Self {
+        Self {
+            silence: Silence::new(actors, timeout),
+            generations: accounted.generations[..actors].to_vec(),
+        }
+    }
+
+    /// Notes an arriving episode end; returns the restarts it reveals (an actor killed
+    /// three times before its next episode end shows as generation + 3).
+    fn heard(&mut self, msg: &EpisodeMsg) -> anyhow::Result<u64> {
+        let a = msg.actor as usize;
+        anyhow::ensure!(a < self.generations.len(), "episode from unknown actor {a}");
+        self.silence.heard(a);
+        let before = self.generations[a];
+        if msg.generation <= before {
+            return Ok(0);
+        }
+        self.generations[a] = msg.generation;
+        tracing::warn!(
+            "actor {a} restarted (generation {} after {before}): the episode its dead process had not finished was dropped with it",
+            msg.generation
+        );
+        Ok(u64::from(msg.generation - before))
+    }
+}
+
+/// Gradient steps per episode end: `algo.gradient_steps`, or in async mode with
+/// `runtime.samples_per_insert` (times each transition is sampled, Reverb's ratio)
+/// `length * samples_per_insert / batch_size`, the fraction carried to the next.
+struct Ratio {
+    per_episode: u32,
+    per_transition: f64,
+    owed: f64,
+}
+
+impl Ratio {
+    fn of(cfg: &Config, owed: f64) -> Self {
+        let spi = match cfg.runtime.mode {
+            Mode::Async => cfg.runtime.samples_per_insert,
+            Mode::Sync => 0.0,
+        };
+        Self {
+            per_episode: cfg.algo.gradient_steps,
+            per_transition: spi / cfg.algo.batch_size as f64,
+            owed,
+        }
+    }
+
+    fn steps(&mut self, length: u32) -> u32 {
+        if self.per_transition == 0.0 {
+            return self.per_episode;
+        }
+        self.owed += f64::from(length) * self.per_transition;
+        let whole = self.owed.floor();
+        self.owed -= whole;
+        whole as u32
+    }
 }
 
 /// When each actor's last episode arrived: warns, at most every [`SILENCE_WARNING`], about

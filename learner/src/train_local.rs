@@ -579,15 +579,15 @@ impl Trainer {
         self.learner.policies()
     }
 
-    /// Accounts one finished episode of actor `actor`: if `train` and replay holds
-    /// `replay_len` >= `min_replay` transitions, the gradient steps on batches that `sample`
-    /// fills, then the new weights; then the metrics. Returns whether the weights changed.
+    /// Accounts one finished episode of actor `actor`: if replay holds `replay_len` >=
+    /// `min_replay` transitions, `gradient_steps` steps on batches that `sample` fills,
+    /// then the new weights; then the metrics. Returns whether the weights changed.
     pub fn episode_end(
         &mut self,
         actor: u32,
         ep: &EpisodeSummary,
         replay_len: usize,
-        train: bool,
+        gradient_steps: u32,
         mut sample: impl FnMut(&mut Vec<Transition>) -> anyhow::Result<()>,
     ) -> anyhow::Result<bool> {
         let cfg = &self.cfg;
@@ -596,7 +596,7 @@ impl Trainer {
             .set_progress(c.env_steps as f64 / cfg.train.total_env_steps as f64);
         c.env_steps += ep.length as u64;
         c.episodes += 1;
-        let update = train && replay_len >= cfg.algo.min_replay && cfg.algo.gradient_steps > 0;
+        let update = gradient_steps > 0 && replay_len >= cfg.algo.min_replay;
         let mut updated = false;
         if update {
             let t0 = Instant::now();
@@ -604,7 +604,7 @@ impl Trainer {
             let skip = cfg.train.on_non_finite == NonFinite::Skip;
             let good = skip.then(|| self.learner.state());
             let mut fault: Option<String> = None;
-            for _ in 0..cfg.algo.gradient_steps {
+            for _ in 0..gradient_steps {
                 sample(&mut self.batch)?;
                 if let Some(d) = &mut self.demos {
                     d.sample_into(&mut self.batch);
@@ -893,7 +893,8 @@ pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result
             replay.push(t);
         }
         let batch_size = trainer.replay_batch_size();
-        let updated = trainer.episode_end(0, &ep, replay.len(), true, |batch| {
+        let steps = cfg.algo.gradient_steps;
+        let updated = trainer.episode_end(0, &ep, replay.len(), steps, |batch| {
             replay.sample_into(&mut replay_rng, batch_size, batch);
             Ok(())
         })?;

@@ -148,12 +148,13 @@ fn the_learnable_profile_through_the_processes_keeps_whole_episodes() {
 
 #[test]
 fn a_slow_replay_loses_nothing() {
-    // Async mode: the actor never waits for the learner and floods the transitions
-    // service; the replay consumer sleeps 3 ms per slice, so the 64-slice subscriber
-    // buffer fills and the publisher must block instead of dropping.
+    // Async mode with the largest backlog: the actor runs far ahead of the learner and
+    // floods the transitions service; the replay consumer sleeps 3 ms per slice, so the
+    // 64-slice subscriber buffer fills and the publisher must block instead of dropping.
     let sets = [
         "train.total_env_steps=8000",
         "runtime.mode=\"async\"",
+        "runtime.max_backlog=256",
         "algo.gradient_steps=1",
         "train.eval_every=0",
         "train.eval_episodes=0",
@@ -174,6 +175,58 @@ fn a_slow_replay_loses_nothing() {
         "{actor} {replay}"
     );
     assert_eq!(u(&replay, "received"), u(&replay, "inserted"));
+}
+
+#[test]
+fn async_actors_are_accounted_in_send_order_and_held_to_the_ratio() {
+    // Two actors in async mode, Pendulum (200-step episodes), a ratio per transition of
+    // 32 samples per insert with 256-batches: 25 gradient steps per episode (not the
+    // config's 10). Episode ends are accounted in the order they were sent, so neither
+    // actor is starved; the backlog bound keeps the actors within one episode each of
+    // what the learner trained on, so what they played adds up to the budget.
+    let (budget, backlog, actors, length) = (16_000, 1, 2, 200);
+    let sets = [
+        "train.total_env_steps=16000",
+        "runtime.mode=\"async\"",
+        "runtime.samples_per_insert=32",
+        "algo.batch_size=256",
+        "algo.gradient_steps=10",
+        "train.eval_every=0",
+        "train.eval_episodes=0",
+    ];
+    let mut c = Cluster::start("async", "configs/pendulum/sac.toml", &sets, actors, &[]);
+    all_ok(&mut c);
+    let learner = c.counters("learner");
+    let played: u64 = (0..actors)
+        .map(|a| u(&c.counters(&format!("actor-{a}")), "env_steps"))
+        .sum();
+    let per_actor: Vec<u64> = learner["per_actor_episodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    let episodes = u(&learner, "episodes");
+    assert_eq!(episodes, budget / length, "{learner}");
+    assert_eq!(per_actor.iter().sum::<u64>(), episodes, "{learner}");
+    assert!(
+        per_actor.iter().all(|&n| n >= episodes / 4),
+        "every actor accounted: {learner}"
+    );
+    // Made for the budget: the accounted, those that came after it, and at most the
+    // backlog plus the one being played per actor.
+    let unaccounted = u(&learner, "unaccounted_env_steps");
+    assert!(
+        played >= u(&learner, "env_steps") + unaccounted
+            && played <= budget + (backlog + 1) * actors as u64 * length,
+        "played {played}: {learner}"
+    );
+    // Each trained episode got exactly its 25 steps (replay holds min_replay first).
+    let steps = u(&learner, "learner_steps");
+    assert!(
+        steps.is_multiple_of(25) && steps >= 25 * (episodes - 2),
+        "{learner}"
+    );
 }
 
 #[test]

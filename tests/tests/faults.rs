@@ -46,9 +46,21 @@ fn launcher(args: &[&str], sets: &[&str]) -> std::process::Child {
 /// Waits for `what` of run `id` to appear, then kills it with SIGKILL; if it never
 /// appears, stops the run and fails with its logs.
 fn kill_when_running(child: &mut std::process::Child, id: &str, what: &str, after: Duration) {
+    kill_next(child, id, what, after, None);
+}
+
+/// [`kill_when_running`] of a process other than `not` (one killed before); returns the
+/// pid killed.
+fn kill_next(
+    child: &mut std::process::Child,
+    id: &str,
+    what: &str,
+    after: Duration,
+    not: Option<u32>,
+) -> u32 {
     let start = Instant::now();
     let pid = loop {
-        if let Some(p) = pid_of(id, what) {
+        if let Some(p) = pid_of(id, what).filter(|&p| Some(p) != not) {
             break p;
         }
         if start.elapsed() > Duration::from_secs(60) {
@@ -62,6 +74,7 @@ fn kill_when_running(child: &mut std::process::Child, id: &str, what: &str, afte
     };
     std::thread::sleep(after);
     let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+    pid
 }
 
 /// Kills the launcher of run `id` and every process of the run (a failed test's cleanup).
@@ -133,17 +146,30 @@ fn json(path: std::path::PathBuf) -> serde_json::Value {
 #[test]
 fn a_killed_actor_is_restarted_and_the_run_goes_on() {
     let id = unique("fault-actor");
+    // The largest backlog: the actor runs far ahead of the learner, so the episodes of a
+    // restarted generation arrive long before the learner would account them; restarts
+    // count as they arrive.
     let mut child = launch(
         &id,
         &[
-            "train.total_env_steps=8000",
+            "train.total_env_steps=16000",
             "algo.gradient_steps=100",
             "train.eval_episodes=1",
+            "runtime.max_backlog=256",
         ],
     );
-    // Well inside the run (~6 s alone): an actor killed once the learner has ended loses
-    // nothing and is not restarted.
-    kill_when_running(&mut child, &id, "actor run", Duration::from_millis(1500));
+    // Three times, well inside the run (~12 s alone): an actor killed once the learner
+    // has ended loses nothing and is not restarted.
+    let mut killed = None;
+    for _ in 0..3 {
+        killed = Some(kill_next(
+            &mut child,
+            &id,
+            "actor run",
+            Duration::from_millis(1000),
+            killed,
+        ));
+    }
     let (code, _, stderr) = finish(child, &id);
     let dir = run_dir(&id);
     assert_eq!(code, Some(0), "{stderr}");
@@ -155,9 +181,10 @@ fn a_killed_actor_is_restarted_and_the_run_goes_on() {
         json(dir.join("counters/learner.json")),
         json(dir.join("counters/replay.json")),
     );
-    assert_eq!(learner["restarts"], 1, "{learner}");
+    assert_eq!(learner["restarts"], 3, "{learner}");
+    assert!(stderr.contains("generation 3"), "{stderr}");
     assert!(
-        learner["env_steps"].as_u64().unwrap() >= 8000,
+        learner["env_steps"].as_u64().unwrap() >= 16000,
         "the run reached its end: {learner}"
     );
     // The killed actor's unfinished episode never reached replay (episodes go out at
@@ -175,11 +202,14 @@ fn a_killed_actor_is_restarted_and_the_run_goes_on() {
     );
     let log = std::fs::read_to_string(dir.join("logs/learner.log")).unwrap();
     assert!(
-        log.contains("actor 0 restarted (generation 1)"),
+        (1..=3).all(|g| log.contains(&format!(
+            "actor 0 restarted (generation {g} after {}",
+            g - 1
+        ))),
         "the learner accounts the restart: {log}"
     );
-    let restarted = json(dir.join("counters/actor-0-g1.json"));
-    assert_eq!(restarted["generation"], 1);
+    let restarted = json(dir.join("counters/actor-0-g3.json"));
+    assert_eq!(restarted["generation"], 3);
     assert!(
         restarted["episodes"].as_u64().unwrap() >= 1,
         "the restarted actor acted: {restarted}"
