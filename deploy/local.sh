@@ -97,6 +97,10 @@ if ! flock -n 9; then
 fi
 echo $$ > "$run_dir/.lock"
 export EBE_RUN_LOCK_FD=9
+# This launch's identity, part of every service name: a process started for this run id by
+# anyone else (another launch, by hand) cannot join it.
+EBE_LAUNCH=$(od -An -N4 -tx1 /dev/urandom | tr -d ' \n')
+export EBE_LAUNCH
 mkdir -p "$run_dir/logs"
 cd "$root"
 
@@ -125,7 +129,7 @@ for ((i = 0; i < actors; i++)); do
 done
 verb=started
 [[ -n $resume ]] && verb=resumed
-echo "run $run_id: replay, learner and $actors actor(s) $verb; logs in $run_dir/logs" >&2
+echo "run $run_id (launch $EBE_LAUNCH): replay, learner and $actors actor(s) $verb; logs in $run_dir/logs" >&2
 # Progress: a live bar on a terminal, the learner's log otherwise.
 if [[ -t 2 ]]; then
   "$bin/learner" progress "$run_dir" --pid "${pids[1]}" &

@@ -1,6 +1,7 @@
 //! The iceoryx2 services of a run and their message types. Every process opens every
 //! service through [`Bus`], so all of them use the same builder values (iceoryx2 requires
-//! it), and every service name starts with `ebe/<run id>/`, so two runs never meet.
+//! it), and every service name starts with `ebe/<run id>/` (and the launch, [`LAUNCH_ENV`]),
+//! so two runs, or two launches of one run, never meet.
 //!
 //! | service | pattern | payload | who |
 //! |---|---|---|---|
@@ -189,10 +190,20 @@ macro_rules! ipc {
     };
 }
 
+/// The environment variable naming the launch a process belongs to: `deploy/local.sh` sets
+/// a fresh one for each launch, and it is part of every service name, so a process started
+/// for the same run id by another launch (or by hand) never joins this one.
+pub const LAUNCH_ENV: &str = "EBE_LAUNCH";
+
+/// The longest launch identity ([`LAUNCH_ENV`]).
+const MAX_LAUNCH: usize = 16;
+
 /// The node of one process plus the run's service names.
 pub struct Bus {
     pub node: Node<Service>,
     run_id: String,
+    /// This process's launch ([`LAUNCH_ENV`]; empty: processes started without one).
+    launch: String,
     /// Set by SIGINT / SIGTERM (our own handler: iceoryx2's reported a termination
     /// request on the first check of a fresh process).
     terminate: std::sync::Arc<std::sync::atomic::AtomicBool>,
@@ -218,8 +229,16 @@ pub fn setup(config_file: &std::path::Path) -> Result<(), IpcError> {
 }
 
 impl Bus {
-    /// A node for one process of run `run_id` (call [`setup`] first).
+    /// A node for one process of run `run_id` in the launch [`LAUNCH_ENV`] names (call
+    /// [`setup`] first).
     pub fn open(run_id: &str, process: &str) -> Result<Self, IpcError> {
+        let launch = std::env::var(LAUNCH_ENV).unwrap_or_default();
+        if launch.len() > MAX_LAUNCH || !launch.chars().all(|c| c.is_ascii_alphanumeric()) {
+            return Err(IpcError {
+                what: format!("launch identity {LAUNCH_ENV}={launch:?}"),
+                detail: format!("expected at most {MAX_LAUNCH} letters or digits"),
+            });
+        }
         let name = ipc!(NodeName::new(process), "node name")?;
         let node = ipc!(
             NodeBuilder::new()
@@ -232,13 +251,17 @@ impl Bus {
         Ok(Self {
             node,
             run_id: run_id.to_string(),
+            launch,
             terminate,
         })
     }
 
     fn service_name(&self, service: &str) -> Result<ServiceName, IpcError> {
         ipc!(
-            ServiceName::new(&format!("ebe/{}/{}", self.run_id, service)),
+            ServiceName::new(&match self.launch.as_str() {
+                "" => format!("ebe/{}/{service}", self.run_id),
+                launch => format!("ebe/{}/{launch}/{service}", self.run_id),
+            }),
             "service name"
         )
     }

@@ -403,7 +403,8 @@ fn a_run_of_two_actors_resumes_and_reaches_its_end() {
 #[test]
 fn a_live_run_has_one_owner_and_is_left_unharmed() {
     // Issue: resuming a run that was still going rewrote its CSVs under the live learner;
-    // launching its id again let the second launch's actor join the first run.
+    // launching its id again let the second launch's actor join the first run; any
+    // process started with the run's id could join it.
     let id = unique("owned");
     let sets = [
         "train.total_env_steps=1000000",
@@ -449,6 +450,37 @@ fn a_live_run_has_one_owner_and_is_left_unharmed() {
         "train-local --resume of the live run",
         "in use",
     );
+    // An actor started by hand for the same run id belongs to no launch of it: it never
+    // meets the run's services, so it sees no weights and stops after its peer timeout.
+    let mut stray = tests::bin("actor");
+    stray.args([
+        "run",
+        "--actor",
+        "0",
+        "--config",
+        "configs/pendulum/sac.toml",
+    ]);
+    let root = workspace_root();
+    for s in sets.iter().map(|s| s.to_string()).chain([
+        format!("runtime.run_id=\"{id}\""),
+        format!("train.runs_dir=\"{}\"", root.join("runs").display()),
+        format!(
+            "runtime.iceoryx2_config=\"{}\"",
+            root.join("configs/iceoryx2.toml").display()
+        ),
+        "runtime.peer_timeout=3".into(),
+    ]) {
+        stray.args(["--set", &s]);
+    }
+    let out = tests::run(stray, minute);
+    let (_, stderr) = texts(&out);
+    if out.status.success() || !stderr.contains("no weights from the learner") {
+        kill_run(&mut child, &id);
+        panic!(
+            "a stray actor joined the launch: {:?}\n{stderr}",
+            out.status.code()
+        );
+    }
 
     // Ctrl-C: the run saves as it stands, with every episode in its CSV, its own only.
     let _ = Command::new("kill")
