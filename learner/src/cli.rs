@@ -1,6 +1,6 @@
 //! The `learner` command line: flags lower into one [`common::Config`].
 
-use crate::train_local;
+use crate::{evaluation, run_dir, train_local, trainer};
 use clap::{Parser, Subcommand};
 use common::cli::ConfigArgs;
 use std::path::PathBuf;
@@ -174,10 +174,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             let resuming = resume.is_some();
             let (cfg, dir) = match resume {
-                Some(dir) => (train_local::resume_config(&dir, &config.set)?, dir),
+                Some(dir) => (run_dir::resume_config(&dir, &config.set)?, dir),
                 None => {
                     let cfg = config.load()?;
-                    let dir = train_local::create_run_dir(&cfg, run_id.as_deref())?;
+                    let dir = run_dir::create_run_dir(&cfg, run_id.as_deref())?;
                     (cfg, dir)
                 }
             };
@@ -207,8 +207,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             eprintln!("[sweep] results in {}", table.display());
         }
         Command::ResumeCheck { run_dir, set } => {
-            let cfg = train_local::resume_config(&run_dir, &set)?;
-            let checkpoint = train_local::Trainer::read_checkpoint(&cfg, &run_dir)?;
+            let cfg = run_dir::resume_config(&run_dir, &set)?;
+            let checkpoint = trainer::Trainer::read_checkpoint(&cfg, &run_dir)?;
             for a in 0..cfg.runtime.actors as usize {
                 println!("{}", checkpoint.state.cut.generations[a]);
             }
@@ -237,7 +237,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             seed,
             json,
         } => {
-            let r = train_local::evaluate_checkpoint(&checkpoint, episodes, seed)?;
+            let r = evaluation::evaluate_checkpoint(&checkpoint, episodes, seed)?;
             if json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {

@@ -1,7 +1,8 @@
 //! The learner: networks and losses of SAC / DIAYN / EBE-AC in tch (libtorch), one file
 //! per method in `methods/`, sharing the networks (`nets`), Adam and temperatures
-//! (`optim`) and one SAC agent's update (`sac`). The algorithm code never touches IPC;
-//! the runtime (`train_local`, later the distributed learner) never touches loss math.
+//! (`optim`) and one SAC agent's update (`agent`). The algorithm code never touches IPC;
+//! the runtime (`trainer` with its `run_dir` and `evaluation`, fed by `train_local` in one
+//! process or by the distributed learner `runtime`) never touches loss math.
 
 pub mod agent;
 pub mod batch;
@@ -9,6 +10,7 @@ pub mod bench;
 pub mod checkpoint;
 pub mod cli;
 pub mod demos;
+pub mod evaluation;
 pub mod manual;
 pub mod methods;
 pub mod metrics;
@@ -17,7 +19,9 @@ pub mod optim;
 pub mod plot;
 pub mod progress;
 pub mod results;
+pub mod run_dir;
 pub mod runtime;
 pub mod sweep;
 pub mod torch_check;
 pub mod train_local;
+pub mod trainer;

@@ -3,7 +3,7 @@
 //! run's `progress.json`; ends when the run ends, when the learner process is gone, or when
 //! a run nobody is writing has been still for a while.
 
-use crate::train_local::Progress;
+use crate::trainer::Progress;
 use common::cli::BadInput;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;

@@ -11,7 +11,8 @@
 //! set the ratio per transition (`runtime.samples_per_insert`). Both measure the achieved
 //! ratio and policy lag.
 
-use crate::train_local::{create_run_dir, TrainReport, Trainer};
+use crate::run_dir::create_run_dir;
+use crate::trainer::{TrainReport, Trainer};
 use actor::acting::EpisodeSummary;
 use common::config::Mode;
 use common::cut::Cut;

@@ -189,7 +189,7 @@ fn env_steps_done(dir: &Path) -> u64 {
 fn fraction_done(dir: &Path) -> f64 {
     std::fs::read_to_string(dir.join("progress.json"))
         .ok()
-        .and_then(|t| serde_json::from_str::<crate::train_local::Progress>(&t).ok())
+        .and_then(|t| serde_json::from_str::<crate::trainer::Progress>(&t).ok())
         .map_or(0.0, |p| {
             p.env_steps as f64 / p.total_env_steps.max(1) as f64
         })
@@ -314,16 +314,16 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<PathBuf> {
 }
 
 /// The held-out evaluation of a finished run (cached in `final_eval.json`).
-fn held_out_eval(job: &Job, episodes: u32) -> anyhow::Result<crate::train_local::EvalReport> {
+fn held_out_eval(job: &Job, episodes: u32) -> anyhow::Result<crate::evaluation::EvalReport> {
     let cache = job.dir.join("final_eval.json");
     if let Some(r) = std::fs::read_to_string(&cache)
         .ok()
-        .and_then(|t| serde_json::from_str::<crate::train_local::EvalReport>(&t).ok())
+        .and_then(|t| serde_json::from_str::<crate::evaluation::EvalReport>(&t).ok())
         .filter(|r| r.episodes == episodes && r.seed == HELD_OUT + job.seed)
     {
         return Ok(r);
     }
-    let r = crate::train_local::evaluate_checkpoint(
+    let r = crate::evaluation::evaluate_checkpoint(
         &job.dir.join("checkpoint.safetensors"),
         Some(episodes),
         Some(HELD_OUT + job.seed),
@@ -349,7 +349,7 @@ fn wall_seconds(dir: &Path) -> f64 {
 struct RunRow {
     seed: u64,
     summary: results::Summary,
-    eval: crate::train_local::EvalReport,
+    eval: crate::evaluation::EvalReport,
     wall: f64,
 }
 

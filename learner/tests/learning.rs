@@ -2,7 +2,10 @@
 //! against the published SAC results, EBE-AC on Pendulum, checkpoints and determinism.
 
 use common::Config;
-use learner::train_local::{create_run_dir, load_learner, train_local, TrainReport};
+use learner::evaluation::load_learner;
+use learner::run_dir::create_run_dir;
+use learner::train_local::train_local;
+use learner::trainer::TrainReport;
 use std::path::PathBuf;
 
 fn config(file: &str, sets: &[&str]) -> (Config, PathBuf) {

@@ -1,0 +1,129 @@
+//! Evaluation of a deployed policy on the task as specified (its own reset, time limit,
+//! success and failure rules; returns in the paper's reward), during training and of a
+//! saved checkpoint (`learner eval`).
+
+use crate::checkpoint::{self, Counters};
+use crate::methods::{self, Learner};
+use crate::trainer::dims;
+use actor::acting::{run_episode, Agent};
+use actor::env;
+use common::policy::PolicyWeights;
+use common::transition::EpisodeId;
+use common::{checkpoints, seeds, Config};
+use std::path::{Path, PathBuf};
+
+/// How the deployed policy did over evaluation episodes (on the task's own rules; the
+/// return is the paper's reward).
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct EvalReport {
+    pub episodes: u32,
+    /// The seed the episodes' resets derive from.
+    pub seed: u64,
+    pub success_rate: f64,
+    pub failure_rate: f64,
+    pub mean_return: f64,
+    pub mean_length: f64,
+}
+/// Runs `episodes` deterministic episodes of the deployed policy (the same reset seeds at
+/// every evaluation) on the task as specified: its own reset, time limit, success and
+/// failure rules, and the paper's reward for the returns.
+pub fn evaluate(
+    cfg: &Config,
+    policies: Vec<PolicyWeights>,
+    episodes: u32,
+    seed: u64,
+) -> anyhow::Result<EvalReport> {
+    // The task's own rules, whatever the training config changed (docs/learnable.md).
+    let mut env = env::make(cfg.run.task, &cfg.env.task_rules(cfg.run.task));
+    let spec = env.spec().clone();
+    let mut agent = Agent::new(cfg, &spec);
+    agent.set_weights(0, policies)?;
+    let mut r = EvalReport {
+        episodes,
+        seed,
+        ..Default::default()
+    };
+    for e in 0..episodes {
+        let s = run_episode(
+            env.as_mut(),
+            &mut agent,
+            seeds::eval_seed(seed, e as u64),
+            1.0,
+            true,
+            EpisodeId {
+                actor: u32::MAX,
+                generation: 0,
+                episode: e,
+            },
+            |_, _| {},
+        );
+        r.success_rate += s.success as u32 as f64;
+        r.failure_rate += s.failure as u32 as f64;
+        r.mean_return += s.reward;
+        r.mean_length += s.length as f64;
+    }
+    let n = episodes.max(1) as f64;
+    r.success_rate /= n;
+    r.failure_rate /= n;
+    r.mean_return /= n;
+    r.mean_length /= n;
+    Ok(r)
+}
+/// Loads the run of `checkpoint` (its sibling config.toml) and evaluates its deployed
+/// policy on `episodes` episodes (default: the run's `train.eval_episodes`) reset from
+/// `seed` (default: the run's master seed): by default the episodes training evaluated on.
+pub fn evaluate_checkpoint(
+    checkpoint_path: &Path,
+    episodes: Option<u32>,
+    seed: Option<u64>,
+) -> anyhow::Result<EvalReport> {
+    let dir = checkpoint_path.parent().unwrap_or(Path::new("."));
+    let config_path = dir.join("config.toml");
+    let cfg = Config::load(Some(&config_path), &[])?;
+    let sums = PathBuf::from(format!("{}.sha256", checkpoint_path.display()));
+    if !checkpoints::verify_sums(&sums)? {
+        tracing::warn!(file = %checkpoint_path.display(), "no checksum beside the checkpoint: not verified");
+    }
+    let (learner, c) =
+        load_learner(&cfg, checkpoint_path).map_err(|e| common::cli::BadInput(format!("{e:#}")))?;
+    if let Some(net) = non_finite_policy(&learner.policies(), c.learner_steps) {
+        return Err(common::cli::BadInput(format!(
+            "{}: {net}: not a usable checkpoint",
+            checkpoint_path.display()
+        ))
+        .into());
+    }
+    let seed = seed.unwrap_or(cfg.run.seed);
+    let episodes = episodes.unwrap_or(cfg.train.eval_episodes);
+    evaluate(&cfg, learner.policies(), episodes, seed)
+}
+
+/// Reads the learner back from a run's checkpoint (for tests and resumption).
+pub fn load_learner(
+    cfg: &Config,
+    checkpoint_path: &Path,
+) -> anyhow::Result<(Box<dyn Learner>, Counters)> {
+    let env = env::make(cfg.run.task, &cfg.env);
+    let mut learner = methods::build(
+        cfg,
+        dims(cfg, env.spec()),
+        seeds::learner_seed(cfg.run.seed),
+    );
+    let c = checkpoint::load(checkpoint_path, learner.as_mut())?;
+    Ok((learner, c))
+}
+
+/// Names the policy with a non-finite weight, if any.
+pub(crate) fn non_finite_policy(policies: &[PolicyWeights], learner_steps: u64) -> Option<String> {
+    let i = policies
+        .iter()
+        .position(|p| p.weights.iter().any(|w| !w.is_finite()))?;
+    let name = if policies.len() > 1 {
+        ["pi_s", "pi_z"][i.min(1)]
+    } else {
+        "the policy"
+    };
+    Some(format!(
+        "non-finite weights of {name} after learner step {learner_steps}"
+    ))
+}
