@@ -153,7 +153,9 @@ stop_all() {
   for pid in "${pids[@]}"; do [[ $pid != 0 ]] && kill -TERM "$pid" 2> /dev/null || true; done
 }
 interrupted=0
-trap 'echo "stopping: the learner saves the run as it stands" >&2; interrupted=1; stop_all' INT TERM
+# Ctrl-C, a kill, or a closed terminal (SIGHUP to the whole job; the echo may then have
+# nowhere to go).
+trap '{ echo "stopping: the learner saves the run as it stands" >&2; } 2> /dev/null || true; interrupted=1; stop_all' INT TERM HUP
 
 # Supervise until the learner ends the run: a dead actor is restarted (a new generation
 # with fresh seed streams; its unfinished episode never reached replay); a dead replay

@@ -35,10 +35,12 @@ pub struct BadInput(pub String);
 #[error("{0}")]
 pub struct Interrupted(pub String);
 
-/// A flag that SIGINT and SIGTERM set, for a process that stops cleanly on them.
+/// A flag that SIGINT, SIGTERM and SIGHUP (a closed terminal) set, for a process that
+/// stops cleanly on them.
 pub fn termination_flag() -> std::io::Result<Arc<AtomicBool>> {
     let flag = Arc::new(AtomicBool::new(false));
-    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    for signal in [SIGINT, SIGTERM, SIGHUP] {
         signal_hook::flag::register(signal, flag.clone())?;
     }
     Ok(flag)

@@ -578,7 +578,15 @@ fn a_stalled_actor_is_named_and_the_run_is_saved() {
 fn ctrl_c_from_a_terminal_saves_the_run_and_says_how_to_go_on() {
     // Issue: a terminal's Ctrl-C (SIGINT to the whole foreground process group) also
     // killed the launcher's `sleep`, and under `set -e` the launcher exited before the
-    // learner had saved: no counters, no results path, no resume hint.
+    // learner had saved: no counters, no results path, no resume hint. A closed terminal
+    // (SIGHUP to the whole job) killed every process unsaved.
+    for signal in [libc::SIGINT, libc::SIGHUP] {
+        stopped_by_a_terminal(signal);
+    }
+}
+
+/// A launch in a session of its own, stopped by `signal` to its whole process group.
+fn stopped_by_a_terminal(signal: i32) {
     let id = unique("terminal");
     let root = workspace_root();
     let mut c = Command::new(root.join("deploy/local.sh"));
@@ -613,9 +621,9 @@ fn ctrl_c_from_a_terminal_saves_the_run_and_says_how_to_go_on() {
         pid,
         "the launcher leads its group"
     );
-    unsafe { libc::kill(-pid, libc::SIGINT) };
+    unsafe { libc::kill(-pid, signal) };
     let (code, stdout, stderr) = finish(child, &id);
-    assert_eq!(code, Some(130), "{stderr}");
+    assert_eq!(code, Some(130), "signal {signal}: {stderr}");
     let dir = run_dir(&id);
     assert!(
         stdout.contains(&format!("results in {}", dir.display()))
