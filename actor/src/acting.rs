@@ -88,8 +88,8 @@ impl Agent {
             selection: cfg.ebe.selection,
             epsilon: cfg.ebe.epsilon.clone(),
             skill_dim,
-            expert: (spec.task != common::Task::Pendulum)
-                .then(|| Expert::new(spec.task, cfg.env.action_space)),
+            expert: crate::env::ur3::Ur3Task::of(spec.task)
+                .map(|task| Expert::new(task, cfg.env.action_space)),
             expert_share: cfg.curriculum.expert_start_share.clone(),
             expert_max_steps: cfg.curriculum.expert_start_max_steps,
             demonstrator: false,

@@ -1,6 +1,7 @@
 //! The `actor` command line: flags lower into one [`Config`] and call the library.
 
-use crate::env::{ur3::Ur3Env, Env};
+use crate::env::ur3::{Ur3Env, Ur3Task};
+use crate::env::Env;
 use crate::{bench, expert, render};
 use anyhow::Context;
 use clap::{Parser, Subcommand};
@@ -103,14 +104,13 @@ pub enum Command {
     },
 }
 
-fn ur3_task(cfg: &Config) -> anyhow::Result<Task> {
-    match cfg.run.task {
-        Task::Pendulum => Err(BadInput(
+fn ur3_task(cfg: &Config) -> anyhow::Result<Ur3Task> {
+    Ur3Task::of(cfg.run.task).ok_or_else(|| {
+        BadInput(
             "run.task: the scripted expert and the renderer need pick-and-lift or pick-and-drag, got pendulum".into(),
         )
-        .into()),
-        t => Ok(t),
-    }
+        .into()
+    })
 }
 
 /// Draws one episode of the expert or of a checkpoint's policy into `out` (see
@@ -134,13 +134,13 @@ fn render_episode(
     };
     let task = ur3_task(&cfg)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let mut env = Ur3Env::new(task, cfg.env.task_rules(task));
+    let mut env = Ur3Env::new(task, cfg.env.task_rules(task.task()));
     let seed = common::seeds::eval_seed(cfg.run.seed, episode);
     let mut obs = env.reset(seed);
     let mut files = Vec::new();
     let who = if policy.is_some() { "policy" } else { "expert" };
     if policy.is_none() {
-        let state_png = out.join(format!("{}-state.png", task.name()));
+        let state_png = out.join(format!("{}-state.png", task.task().name()));
         render::snapshot(env.scene()).save_png(&state_png)?;
         files.push(state_png);
     }
@@ -177,8 +177,8 @@ fn render_episode(
         }
     }
     let name = match policy {
-        Some(_) => format!("{}-policy", task.name()),
-        None => format!("{}-episode", task.name()),
+        Some(_) => format!("{}-policy", task.task().name()),
+        None => format!("{}-episode", task.task().name()),
     };
     let strip_png = out.join(format!("{name}.png"));
     render::strip(&strip, 3)

@@ -19,7 +19,7 @@ pub fn prepare(cfg: &Config, episode: &mut Vec<Transition>, episode_seed: u64) {
         return;
     }
     let mut relabelled = Vec::with_capacity(steps * copies);
-    if copies > 0 {
+    if let (true, Some(task)) = (copies > 0, ur3::Ur3Task::of(cfg.run.task)) {
         let mut rng = seeds::her_stream(episode_seed);
         let cube = |t: &Transition| {
             let s = &t.next_state[ur3::state::CUBE..];
@@ -29,7 +29,7 @@ pub fn prepare(cfg: &Config, episode: &mut Vec<Transition>, episode_seed: u64) {
             for _ in 0..copies {
                 let j = i + (rng.next_u64() % (steps - i) as u64) as usize;
                 let goal = cube(&episode[j]);
-                relabelled.push(ur3::relabel(cfg.run.task, &cfg.env, &episode[i], goal));
+                relabelled.push(ur3::relabel(task, &cfg.env, &episode[i], goal));
             }
         }
     }

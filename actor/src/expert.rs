@@ -12,10 +12,9 @@
 //! axis so that the stick's side pushes the cube onto the target.
 
 use crate::env::kinematics::{self as kin, down_at, gripper_yaw, JOINTS};
-use crate::env::ur3::{state, CUBE_SIZE, STICK_HALF};
-use crate::env::{cartesian, Observation};
+use crate::env::ur3::{state, Ur3Env, Ur3Task, CUBE_SIZE, STICK_HALF};
+use crate::env::{cartesian, Env, Observation};
 use common::config::ActionSpace;
-use common::Task;
 use nalgebra::{UnitQuaternion, Vector3};
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -58,7 +57,7 @@ enum Phase {
 /// The expert's memory within one episode; make a new one (or [`Expert::reset`]) per episode.
 #[derive(Clone, Debug)]
 pub struct Expert {
-    task: Task,
+    task: Ur3Task,
     action_space: ActionSpace,
     phase: Phase,
     steps_in_phase: u32,
@@ -109,7 +108,7 @@ fn nearest(base: f64, period: f64, current: f64) -> f64 {
 
 impl Expert {
     /// The expert for `task`, acting in `action_space`.
-    pub fn new(task: Task, action_space: ActionSpace) -> Self {
+    pub fn new(task: Ur3Task, action_space: ActionSpace) -> Self {
         Self {
             task,
             action_space,
@@ -137,8 +136,8 @@ impl Expert {
     pub fn act(&mut self, obs: &Observation) -> [f32; 7] {
         self.steps_in_phase += 1;
         match self.task {
-            Task::PickAndDrag => self.act_drag(obs),
-            _ => self.act_lift(obs),
+            Ur3Task::PickAndDrag => self.act_drag(obs),
+            Ur3Task::PickAndLift => self.act_lift(obs),
         }
     }
 
@@ -315,13 +314,13 @@ pub struct ExpertReport {
 
 /// Runs `episodes` expert episodes from the seeds derived from `seed`.
 pub fn evaluate(
-    env: &mut dyn crate::env::Env,
+    env: &mut Ur3Env,
     action_space: ActionSpace,
     seed: u64,
     episodes: u32,
 ) -> ExpertReport {
     let spec = env.spec().clone();
-    let mut expert = Expert::new(spec.task, action_space);
+    let mut expert = Expert::new(env.task(), action_space);
     let (mut successes, mut failures, mut timeouts) = (0u32, 0u32, 0u32);
     let (mut ret, mut len) = (0.0f64, 0.0f64);
     let mut terms = vec![0.0f64; spec.term_names.len()];

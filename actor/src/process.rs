@@ -160,7 +160,7 @@ pub fn run(cfg: &Config, actor: u32, generation: u8) -> anyhow::Result<ActorCoun
     let shut = std::cell::Cell::new(false);
     let stop = || {
         while let Ok(Some(m)) = control.receive() {
-            if m.command == ControlMsg::SHUTDOWN {
+            if *m == ControlMsg::Shutdown {
                 shut.set(true);
             }
         }
@@ -180,7 +180,7 @@ pub fn run(cfg: &Config, actor: u32, generation: u8) -> anyhow::Result<ActorCoun
                 .receive()
                 .map_err(|e| anyhow::anyhow!("receive control: {e:?}"))?
             {
-                if m.command == ControlMsg::SHUTDOWN {
+                if *m == ControlMsg::Shutdown {
                     return Ok(c);
                 }
             }

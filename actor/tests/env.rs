@@ -2,15 +2,15 @@
 //! joint limits, gravity, the grasp and the scripted expert's success rates.
 
 use actor::env::kinematics::{self as kin, JOINTS};
-use actor::env::ur3::{ranges, state, Layout, Ur3Env, CUBE_SIZE, STICK_HALF};
+use actor::env::ur3::{ranges, state, Layout, Ur3Env, Ur3Task, CUBE_SIZE, STICK_HALF};
 use actor::env::{Env, Outcome};
 use actor::expert::{self, Expert};
 use common::config::{ActionSpace, EnvConfig};
-use common::{Rng, Task};
+use common::Rng;
 
-const TASKS: [Task; 2] = [Task::PickAndLift, Task::PickAndDrag];
+const TASKS: [Ur3Task; 2] = [Ur3Task::PickAndLift, Ur3Task::PickAndDrag];
 
-fn env(task: Task) -> Ur3Env {
+fn env(task: Ur3Task) -> Ur3Env {
     Ur3Env::new(task, EnvConfig::default())
 }
 
@@ -24,7 +24,7 @@ fn close(a: [f64; 3], b: [f64; 3], tol: f64) -> bool {
 
 #[test]
 fn state_dimensions_and_layout() {
-    for (task, dim, zdim) in [(Task::PickAndLift, 55, 5), (Task::PickAndDrag, 68, 7)] {
+    for (task, dim, zdim) in [(Ur3Task::PickAndLift, 55, 5), (Ur3Task::PickAndDrag, 68, 7)] {
         let mut e = env(task);
         assert_eq!(
             (e.spec().state_dim, e.spec().z_dim, e.spec().action_dim),
@@ -66,7 +66,7 @@ fn state_dimensions_and_layout() {
             &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         );
         // Quaternions are unit; the initial state is at rest.
-        let objects = if task == Task::PickAndDrag { 3 } else { 2 };
+        let objects = if task == Ur3Task::PickAndDrag { 3 } else { 2 };
         for at in
             std::iter::once(state::EE_QUAT).chain((0..objects).map(|k| state::CUBE + 13 * k + 3))
         {
@@ -111,7 +111,7 @@ fn resets_stay_in_the_documented_ranges() {
     let polar = |p: [f64; 3]| (p[0].hypot(p[1]), p[1].atan2(p[0]));
     let mut cube_r = (f64::MAX, f64::MIN);
     for seed in 0..300 {
-        let l = Layout::sample(Task::PickAndLift, &mut Rng::new(seed));
+        let l = Layout::sample(Ur3Task::PickAndLift, &mut Rng::new(seed));
         let (r, phi) = polar(l.cube);
         assert!(within(r, ranges::LIFT_CUBE_R) && within(phi, ranges::LIFT_CUBE_PHI));
         assert!(within(l.cube_yaw, ranges::CUBE_YAW));
@@ -129,7 +129,7 @@ fn resets_stay_in_the_documented_ranges() {
         }
         cube_r = (cube_r.0.min(r), cube_r.1.max(r));
 
-        let d = Layout::sample(Task::PickAndDrag, &mut Rng::new(seed));
+        let d = Layout::sample(Ur3Task::PickAndDrag, &mut Rng::new(seed));
         let (r, phi) = polar(d.cube);
         assert!(within(r, ranges::DRAG_CUBE_R) && within(phi, ranges::DRAG_CUBE_PHI));
         let (tr, tphi) = polar(d.target);
@@ -152,7 +152,7 @@ fn resets_stay_in_the_documented_ranges() {
 
 #[test]
 fn joint_speed_and_position_limits_hold() {
-    let mut e = env(Task::PickAndLift);
+    let mut e = env(Ur3Task::PickAndLift);
     e.reset(3);
     // Full speed one way for 3 s (540 deg at 180 deg/s reaches no limit), then the
     // elbow alone against its +-180 deg limit.
@@ -198,7 +198,7 @@ fn joint_speed_and_position_limits_hold() {
 
 #[test]
 fn released_cube_falls_and_rests_on_the_table() {
-    let mut e = env(Task::PickAndLift);
+    let mut e = env(Ur3Task::PickAndLift);
     let mut l = e.layout().clone();
     l.cube = [0.35, -0.25, 0.30];
     l.cube_yaw = 0.3;
@@ -220,11 +220,11 @@ fn released_cube_falls_and_rests_on_the_table() {
 #[test]
 fn a_grasp_holds_the_cube() {
     // The expert grasps and lifts; then it keeps the gripper still for 2 s.
-    let mut e = env(Task::PickAndLift);
-    let mut l = Layout::sample(Task::PickAndLift, &mut Rng::new(8));
+    let mut e = env(Ur3Task::PickAndLift);
+    let mut l = Layout::sample(Ur3Task::PickAndLift, &mut Rng::new(8));
     l.target = [0.3, 0.3, 0.5]; // out of reach: the expert lifts and keeps carrying
     let mut obs = e.reset_to(l);
-    let mut ex = Expert::new(Task::PickAndLift, ActionSpace::JointVelocity);
+    let mut ex = Expert::new(Ur3Task::PickAndLift, ActionSpace::JointVelocity);
     let mut lifted_at = None;
     for t in 0..100 {
         let step = e.step(&ex.act(&obs));
@@ -253,21 +253,21 @@ fn a_grasp_holds_the_cube() {
     assert!(obs.state[state::CUBE + 2] > 0.07, "still up");
 }
 
-fn expert_rate(task: Task) -> (f64, expert::ExpertReport) {
+fn expert_rate(task: Ur3Task) -> (f64, expert::ExpertReport) {
     expert_rate_in(task, EnvConfig::default())
 }
 
-fn expert_rate_in(task: Task, cfg: EnvConfig) -> (f64, expert::ExpertReport) {
+fn expert_rate_in(task: Ur3Task, cfg: EnvConfig) -> (f64, expert::ExpertReport) {
     let space = cfg.action_space;
     let mut e = Ur3Env::new(task, cfg);
     let report = expert::evaluate(&mut e, space, 1, 50);
-    eprintln!("expert {}: {:?}", task.name(), report);
+    eprintln!("expert {}: {:?}", task.task().name(), report);
     (report.success_rate, report)
 }
 
 #[test]
 fn expert_solves_pick_and_lift() {
-    let (rate, r) = expert_rate(Task::PickAndLift);
+    let (rate, r) = expert_rate(Ur3Task::PickAndLift);
     // Measured: 49 / 50 with the default config and master seed 1 (199 / 200 over 200).
     assert!(rate >= 0.9, "success rate {rate}: {r:?}");
     assert!(r.mean_terms["success_bonus"] > 0.0 && r.mean_terms["grasping"] > 0.0);
@@ -275,7 +275,7 @@ fn expert_solves_pick_and_lift() {
 
 #[test]
 fn expert_solves_pick_and_drag() {
-    let (rate, r) = expert_rate(Task::PickAndDrag);
+    let (rate, r) = expert_rate(Ur3Task::PickAndDrag);
     // Measured: 50 / 50 with the default config and master seed 1 (200 / 200 over 200).
     assert!(rate >= 0.7, "success rate {rate}: {r:?}");
 }
@@ -283,7 +283,7 @@ fn expert_solves_pick_and_drag() {
 #[test]
 fn episodes_end_by_the_rules() {
     // Doing nothing times out at 100 steps (a truncation, not terminal).
-    let mut e = env(Task::PickAndLift);
+    let mut e = env(Ur3Task::PickAndLift);
     e.reset(2);
     let mut last = None;
     for t in 1..=100 {
@@ -293,7 +293,7 @@ fn episodes_end_by_the_rules() {
     }
     assert_eq!(last, Some(Outcome::TimeOut));
     // Sweeping the base round with the gripper low knocks the cube: pushing, terminal.
-    let mut e = env(Task::PickAndLift);
+    let mut e = env(Ur3Task::PickAndLift);
     let mut l = e.layout().clone();
     // The cube where a finger (not a pad) will hit it when the base turns.
     let tcp = kin::tcp_pose(&l.q0).translation.vector;
@@ -338,7 +338,7 @@ fn cartesian() -> EnvConfig {
 
 #[test]
 fn expert_solves_both_tasks_with_cartesian_actions() {
-    for (task, min) in [(Task::PickAndLift, 0.9), (Task::PickAndDrag, 0.7)] {
+    for (task, min) in [(Ur3Task::PickAndLift, 0.9), (Ur3Task::PickAndDrag, 0.7)] {
         let (rate, r) = expert_rate_in(task, cartesian());
         assert!(rate >= min, "{task:?} success rate {rate}: {r:?}");
     }
@@ -346,7 +346,7 @@ fn expert_solves_both_tasks_with_cartesian_actions() {
 
 #[test]
 fn cartesian_actions_move_the_grasp_centre_and_keep_it_down() {
-    let mut e = Ur3Env::new(Task::PickAndLift, cartesian());
+    let mut e = Ur3Env::new(Ur3Task::PickAndLift, cartesian());
     assert_eq!(e.spec().action_dim, 5);
     let obs = e.reset(3);
     let start = vec3(&obs.state, state::EE_POS);
@@ -363,7 +363,7 @@ fn cartesian_actions_move_the_grasp_centre_and_keep_it_down() {
     for _ in 0..40 {
         obs = e.step(&[0.0, 0.0, -1.0, 0.0, -1.0]).obs;
     }
-    let low = actor::env::cartesian::workspace(Task::PickAndLift).0;
+    let low = actor::env::cartesian::workspace(Ur3Task::PickAndLift).0;
     let p = vec3(&obs.state, state::EE_POS);
     assert!(p[2] > low[2] - 0.005, "stopped at the floor: {p:?}");
     assert!(
@@ -390,7 +390,7 @@ fn the_time_feature_counts_down_and_ends_without_bootstrap() {
         assert!((s.obs.state[dim - 1] - 0.99).abs() < 1e-6);
     }
     assert!(
-        !env(Task::PickAndLift).spec().timeout_terminal,
+        !env(Ur3Task::PickAndLift).spec().timeout_terminal,
         "the paper bootstraps"
     );
 }
@@ -402,7 +402,7 @@ fn relabelling_with_the_true_target_changes_nothing_and_with_the_cube_succeeds()
     use common::transition::EpisodeId;
     for task in TASKS {
         let mut cfg = common::Config::default();
-        cfg.run.task = task;
+        cfg.run.task = task.task();
         cfg.env = EnvConfig {
             action_space: ActionSpace::Cartesian,
             time_feature: true,

@@ -9,11 +9,11 @@
 //! terminal). The profile must rank success first on >= 95 % of the episodes; the paper's
 //! reward, for contrast, ranks holding first on most of them.
 
-use actor::env::ur3::Ur3Env;
+use actor::env::ur3::{Ur3Env, Ur3Task};
 use actor::env::{Env, Outcome};
 use actor::expert::Expert;
 use common::config::ActionSpace;
-use common::{seeds, Config, Task};
+use common::{seeds, Config};
 use std::path::Path;
 
 const EPISODES: u64 = 60;
@@ -22,10 +22,10 @@ const HELD_STEPS: u32 = 6;
 
 /// The discounted return from the reset, as the critic's targets see it, and the outcome.
 fn critic_return(cfg: &Config, seed: u64, hold: bool) -> (f64, Outcome) {
-    let mut env = Ur3Env::new(Task::PickAndLift, cfg.env.clone());
+    let mut env = Ur3Env::new(Ur3Task::PickAndLift, cfg.env.clone());
     let timeout_terminal = env.spec().timeout_terminal;
     let dim = env.spec().action_dim;
-    let mut expert = Expert::new(Task::PickAndLift, cfg.env.action_space);
+    let mut expert = Expert::new(Ur3Task::PickAndLift, cfg.env.action_space);
     let mut obs = env.reset(seed);
     let gamma = cfg.algo.gamma;
     let (mut g, mut discount, mut held) = (0.0, 1.0, 0u32);

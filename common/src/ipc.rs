@@ -131,23 +131,18 @@ pub struct SnapshotRequest {
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
 pub struct SnapshotDone {
     pub transitions: u64,
-    pub ok: u32,
-    pub _pad: u32,
+    pub saved: bool,
+    pub _pad: [u8; 7],
 }
 
 /// Run-wide commands of the learner (the run's owner).
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
-pub struct ControlMsg {
-    pub command: u32,
-    pub _pad: u32,
-}
-
-impl ControlMsg {
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ZeroCopySend)]
+pub enum ControlMsg {
     /// The initial weights are out: actors may act.
-    pub const START: u32 = 1;
+    Start = 1,
     /// The run is over: every process finishes and exits.
-    pub const SHUTDOWN: u32 = 2;
+    Shutdown = 2,
 }
 
 /// The processes of a run, each with its own wake-up event.

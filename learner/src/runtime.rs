@@ -154,7 +154,7 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
             },
         )?;
         anyhow::ensure!(
-            done.ok == 1,
+            done.saved,
             "learner: replay could not save its buffer for checkpoint {episodes} (see logs/replay.log)"
         );
         c.checkpoints += 1;
@@ -163,16 +163,7 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
         Ok(())
     };
     publish(&trainer, &accounted, &mut header)?;
-    ipc::publish_copy(
-        &control,
-        ControlMsg {
-            command: ControlMsg::START,
-            _pad: 0,
-        },
-        0,
-        Duration::ZERO,
-        &|| false,
-    )?;
+    ipc::publish_copy(&control, ControlMsg::Start, 0, Duration::ZERO, &|| false)?;
 
     let mut pending: Vec<EpisodeMsg> = Vec::new();
     let mut arrivals = Arrivals::new(cfg.runtime.actors as usize, &accounted, timeout);
@@ -283,16 +274,7 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
         None => Ok(()),
     });
     // Whatever happened, tell every process the run is over.
-    let _ = ipc::publish_copy(
-        &control,
-        ControlMsg {
-            command: ControlMsg::SHUTDOWN,
-            _pad: 0,
-        },
-        0,
-        Duration::ZERO,
-        &|| false,
-    );
+    let _ = ipc::publish_copy(&control, ControlMsg::Shutdown, 0, Duration::ZERO, &|| false);
     let _ = wake_actors.notify();
     let _ = wake_replay.notify();
     result?;

@@ -158,8 +158,8 @@ pub fn run(cfg: &Config, slow: Duration, resume: bool) -> anyhow::Result<ReplayC
                     c.snapshots += 1;
                     SnapshotDone {
                         transitions: n,
-                        ok: 1,
-                        _pad: 0,
+                        saved: true,
+                        _pad: [0; 7],
                     }
                 }
                 Err(e) => {
@@ -181,8 +181,8 @@ pub fn run(cfg: &Config, slow: Duration, resume: bool) -> anyhow::Result<ReplayC
             .map_err(|e| anyhow::anyhow!("receive control: {e:?}"))?
         {
             learner_heard = Instant::now();
-            started |= m.command == ControlMsg::START;
-            shutdown |= m.command == ControlMsg::SHUTDOWN;
+            started |= *m == ControlMsg::Start;
+            shutdown |= *m == ControlMsg::Shutdown;
         }
         // On SIGINT / SIGTERM keep serving until the learner, which finishes its update
         // block and saves the run, says shutdown; a learner that has gone quiet (or is

@@ -6,7 +6,7 @@
 //! faces of a workspace box around the task's objects.
 
 use super::kinematics::{self as kin};
-use common::Task;
+use super::ur3::Ur3Task;
 use nalgebra::Vector3;
 
 /// Values per action: grasp-centre velocity x, y, z, yaw rate, gripper (> 0 close).
@@ -22,17 +22,17 @@ pub const DLS_LAMBDA: f64 = 0.03;
 
 /// The box the grasp centre is kept in (R), world coordinates, m: the reset ranges of the
 /// task's objects and targets with a margin; the floor keeps the fingertips off the table.
-pub fn workspace(task: Task) -> ([f64; 3], [f64; 3]) {
+pub fn workspace(task: Ur3Task) -> ([f64; 3], [f64; 3]) {
     match task {
-        Task::PickAndDrag => ([0.10, -0.36, 0.02], [0.48, 0.36, 0.26]),
-        _ => ([0.18, -0.24, 0.025], [0.46, 0.24, 0.26]),
+        Ur3Task::PickAndDrag => ([0.10, -0.36, 0.02], [0.48, 0.36, 0.26]),
+        Ur3Task::PickAndLift => ([0.18, -0.24, 0.025], [0.46, 0.24, 0.26]),
     }
 }
 
 /// Joint velocity commands (rad/s) for the Cartesian `action` at joint angles `q`, with
 /// one control period of `dt` s and joints capped at `speed_fraction` of their limits.
 pub fn joint_velocities(
-    task: Task,
+    task: Ur3Task,
     q: &[f64; 6],
     action: &[f32],
     dt: f64,
@@ -89,7 +89,7 @@ mod tests {
         // In the middle of the workspace, pointing down: a pure x velocity and a yaw rate.
         let q = kin::HOME;
         let a = [0.4, 0.0, -0.2, 0.5, 1.0];
-        let dq = joint_velocities(Task::PickAndLift, &q, &a, 0.05, 1.0);
+        let dq = joint_velocities(Ur3Task::PickAndLift, &q, &a, 0.05, 1.0);
         let dq = nalgebra::Vector6::from_iterator(dq.iter().map(|&x| x as f64));
         let twist = kin::jacobian(&q) * dq;
         let want = [0.4 * SPEED, 0.0, -0.2 * SPEED, 0.0, 0.0, 0.5 * YAW_RATE];

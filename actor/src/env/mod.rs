@@ -95,6 +95,7 @@ pub trait Env {
 pub fn make(task: Task, cfg: &EnvConfig) -> Box<dyn Env> {
     match task {
         Task::Pendulum => Box::new(pendulum::Pendulum::with_max_steps(cfg.max_steps)),
-        Task::PickAndLift | Task::PickAndDrag => Box::new(ur3::Ur3Env::new(task, cfg.clone())),
+        Task::PickAndLift => Box::new(ur3::Ur3Env::new(ur3::Ur3Task::PickAndLift, cfg.clone())),
+        Task::PickAndDrag => Box::new(ur3::Ur3Env::new(ur3::Ur3Task::PickAndDrag, cfg.clone())),
     }
 }

@@ -101,7 +101,7 @@ pub mod ranges {
 /// then, with `env.time_feature`, the remaining time (1 entry). Each object block is
 /// position 3, quaternion (x, y, z, w) 4, linear and angular velocity 3 + 3.
 pub mod state {
-    use common::Task;
+    use super::Ur3Task;
 
     pub const JOINT_POS: usize = 0;
     pub const JOINT_VEL: usize = 6;
@@ -117,16 +117,57 @@ pub mod state {
     /// Pick-and-Drag only.
     pub const STICK: usize = ROBOT + OBJECT;
     /// The target block follows the objects.
-    pub fn target(task: Task) -> usize {
+    pub fn target(task: Ur3Task) -> usize {
         match task {
-            Task::PickAndDrag => STICK + OBJECT,
-            _ => CUBE + OBJECT,
+            Ur3Task::PickAndDrag => STICK + OBJECT,
+            Ur3Task::PickAndLift => CUBE + OBJECT,
         }
     }
     /// The paper's state size of `task` (without the time feature).
-    pub fn paper_dim(task: Task) -> usize {
+    pub fn paper_dim(task: Ur3Task) -> usize {
         target(task) + OBJECT
     }
+}
+
+/// The two UR3 tasks. Every UR3 function matches on both, so no other task can fall into
+/// one of their arms.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ur3Task {
+    PickAndLift,
+    PickAndDrag,
+}
+
+impl Ur3Task {
+    /// The UR3 task `task` is, if it is one.
+    pub fn of(task: Task) -> Option<Self> {
+        match task {
+            Task::PickAndLift => Some(Self::PickAndLift),
+            Task::PickAndDrag => Some(Self::PickAndDrag),
+            Task::Pendulum => None,
+        }
+    }
+
+    pub fn task(self) -> Task {
+        match self {
+            Self::PickAndLift => Task::PickAndLift,
+            Self::PickAndDrag => Task::PickAndDrag,
+        }
+    }
+}
+
+/// Where each reward term is in a step's `terms`, by name: [`LIFT_TERMS`] and
+/// [`DRAG_TERMS`] list the names in this order (a unit test holds them together).
+pub mod term {
+    pub const REACHING: usize = 0;
+    pub const FINGERS: usize = 1;
+    pub const GRASPING: usize = 2;
+    /// Pick-and-Lift: r_moving (cube to target) and r_success.
+    pub const LIFT_MOVING: usize = 3;
+    pub const LIFT_SUCCESS: usize = 4;
+    /// Pick-and-Drag: r_moving of the stick to the cube and of the cube to the target, r_success.
+    pub const DRAG_MOVING_STICK_CUBE: usize = 3;
+    pub const DRAG_MOVING_CUBE_TARGET: usize = 4;
+    pub const DRAG_SUCCESS: usize = 5;
 }
 
 /// Names of the reward terms, in order.
@@ -170,7 +211,7 @@ fn polar(r: f64, phi: f64, z: f64) -> [f64; 3] {
 
 impl Layout {
     /// Draws a layout for `task` from the documented [`ranges`].
-    pub fn sample(task: Task, rng: &mut Rng) -> Layout {
+    pub fn sample(task: Ur3Task, rng: &mut Rng) -> Layout {
         use ranges::*;
         let mut q0 = kin::HOME;
         for q in &mut q0 {
@@ -178,7 +219,7 @@ impl Layout {
         }
         let half = CUBE_SIZE as f64 / 2.0;
         match task {
-            Task::PickAndDrag => {
+            Ur3Task::PickAndDrag => {
                 let r = rng.range(DRAG_CUBE_R.0, DRAG_CUBE_R.1);
                 let phi = rng.range(DRAG_CUBE_PHI.0, DRAG_CUBE_PHI.1);
                 let side = if rng.uniform() < 0.5 { -1.0 } else { 1.0 };
@@ -194,7 +235,7 @@ impl Layout {
                     target: polar(r, phi + side * dphi, half),
                 }
             }
-            _ => {
+            Ur3Task::PickAndLift => {
                 let cube = polar(
                     rng.range(LIFT_CUBE_R.0, LIFT_CUBE_R.1),
                     rng.range(LIFT_CUBE_PHI.0, LIFT_CUBE_PHI.1),
@@ -671,10 +712,10 @@ pub struct Facts {
 }
 
 impl Facts {
-    fn object(&self, task: Task) -> (Vector, [bool; 2]) {
+    fn object(&self, task: Ur3Task) -> (Vector, [bool; 2]) {
         match task {
-            Task::PickAndDrag => (self.stick.unwrap_or(self.cube), self.stick_contacts),
-            _ => (self.cube, self.cube_contacts),
+            Ur3Task::PickAndDrag => (self.stick.unwrap_or(self.cube), self.stick_contacts),
+            Ur3Task::PickAndLift => (self.cube, self.cube_contacts),
         }
     }
 }
@@ -706,7 +747,7 @@ pub fn gripper_alignment(up: Vector) -> f32 {
 
 /// The reward terms of `task` at step `t` (1-based, after the step), in the order of
 /// [`LIFT_TERMS`] / [`DRAG_TERMS`].
-pub fn reward_terms(task: Task, f: &Facts, t: u32) -> [f32; MAX_TERMS] {
+pub fn reward_terms(task: Ur3Task, f: &Facts, t: u32) -> [f32; MAX_TERMS] {
     let (object, contacts) = f.object(task);
     let success = if f.cube_in_target {
         T_MAX - t as f32
@@ -715,33 +756,46 @@ pub fn reward_terms(task: Task, f: &Facts, t: u32) -> [f32; MAX_TERMS] {
     };
     let mut r = [0.0; MAX_TERMS];
     r[success_term(task)] = success;
-    r[0] = -f.gripper.distance(object);
-    r[1] = fingers(object, f.pads);
-    r[2] = grasping(contacts);
+    r[term::REACHING] = -f.gripper.distance(object);
+    r[term::FINGERS] = fingers(object, f.pads);
+    r[term::GRASPING] = grasping(contacts);
     match task {
-        Task::PickAndDrag => {
-            r[3] = -object.distance(f.cube);
-            r[4] = -f.cube.distance(f.target);
+        Ur3Task::PickAndDrag => {
+            r[term::DRAG_MOVING_STICK_CUBE] = -object.distance(f.cube);
+            r[term::DRAG_MOVING_CUBE_TARGET] = -f.cube.distance(f.target);
         }
-        _ => {
-            r[3] = -f.cube.distance(f.target);
+        Ur3Task::PickAndLift => {
+            r[term::LIFT_MOVING] = -f.cube.distance(f.target);
         }
     }
     r
 }
 
-/// Where `task`'s r_success is among its terms (the last one).
-pub fn success_term(task: Task) -> usize {
+/// Where `task`'s r_success is among its terms.
+pub fn success_term(task: Ur3Task) -> usize {
     match task {
-        Task::PickAndDrag => DRAG_TERMS.len() - 1,
-        _ => LIFT_TERMS.len() - 1,
+        Ur3Task::PickAndDrag => term::DRAG_SUCCESS,
+        Ur3Task::PickAndLift => term::LIFT_SUCCESS,
+    }
+}
+
+/// Where `task`'s r_moving to the target is among its terms.
+fn moving_to_target_term(task: Ur3Task) -> usize {
+    match task {
+        Ur3Task::PickAndDrag => term::DRAG_MOVING_CUBE_TARGET,
+        Ur3Task::PickAndLift => term::LIFT_MOVING,
     }
 }
 
 /// The reward of a step: the sum of `task`'s terms with r_success times
 /// `env.success_scale`, plus `env.reward_offset`, less `env.failure_penalty` if a failure
 /// ends the episode there (the terms themselves stay the paper's).
-pub fn step_reward(task: Task, terms: &[f32; MAX_TERMS], outcome: Outcome, cfg: &EnvConfig) -> f32 {
+pub fn step_reward(
+    task: Ur3Task,
+    terms: &[f32; MAX_TERMS],
+    outcome: Outcome,
+    cfg: &EnvConfig,
+) -> f32 {
     let penalty = match outcome {
         Outcome::Failure(_) => cfg.failure_penalty,
         _ => 0.0,
@@ -764,7 +818,7 @@ pub fn cube_touches_target(cube: Vector, quat: [f32; 4], target: Vector) -> bool
 /// `goal` all along: the target in s and s', the heuristics that use it, the moving and
 /// success terms, the reward and the end flags, as the env computes them (the offset and
 /// any failure penalty are kept from `t`; a failure stays terminal).
-pub fn relabel(task: Task, cfg: &EnvConfig, t: &Transition, goal: Vector) -> Transition {
+pub fn relabel(task: Ur3Task, cfg: &EnvConfig, t: &Transition, goal: Vector) -> Transition {
     let mut r = *t;
     let at = state::target(task);
     let cube = |s: &[f32]| Vector::new(s[state::CUBE], s[state::CUBE + 1], s[state::CUBE + 2]);
@@ -774,10 +828,7 @@ pub fn relabel(task: Task, cfg: &EnvConfig, t: &Transition, goal: Vector) -> Tra
     let c2 = cube(&t.next_state);
     let q = &t.next_state[state::CUBE + 3..state::CUBE + 7];
     let success = cube_touches_target(c2, [q[0], q[1], q[2], q[3]], goal);
-    let (moving, bonus) = match task {
-        Task::PickAndDrag => (4, 5),
-        _ => (3, 4),
-    };
+    let (moving, bonus) = (moving_to_target_term(task), success_term(task));
     r.terms[moving] = -c2.distance(goal);
     r.terms[bonus] = if success {
         T_MAX - (t.step + 1) as f32
@@ -791,11 +842,11 @@ pub fn relabel(task: Task, cfg: &EnvConfig, t: &Transition, goal: Vector) -> Tra
     let stick = |s: &[f32]| Vector::new(s[state::STICK], s[state::STICK + 1], s[state::STICK + 2]);
     for (z, s) in [(&mut r.z, &t.state), (&mut r.next_z, &t.next_state)] {
         match task {
-            Task::PickAndDrag => {
+            Ur3Task::PickAndDrag => {
                 z[2] = cube(s).distance(goal);
                 z[3] = stick(s).distance(goal);
             }
-            _ => z[1] = cube(s).distance(goal),
+            Ur3Task::PickAndLift => z[1] = cube(s).distance(goal),
         }
     }
     let was_success = t.terms[bonus] > 0.0;
@@ -807,10 +858,10 @@ pub fn relabel(task: Task, cfg: &EnvConfig, t: &Transition, goal: Vector) -> Tra
 }
 
 /// The heuristic information z = f(s) of `task` (appendix D.3 and E.3).
-pub fn heuristic(task: Task, f: &Facts) -> Vec<f32> {
+pub fn heuristic(task: Ur3Task, f: &Facts) -> Vec<f32> {
     let (object, contacts) = f.object(task);
     match task {
-        Task::PickAndDrag => vec![
+        Ur3Task::PickAndDrag => vec![
             f.gripper.distance(object),
             object.distance(f.cube),
             f.cube.distance(f.target),
@@ -819,7 +870,7 @@ pub fn heuristic(task: Task, f: &Facts) -> Vec<f32> {
             fingers(object, f.pads),
             gripper_alignment(f.gripper_up),
         ],
-        _ => vec![
+        Ur3Task::PickAndLift => vec![
             f.gripper.distance(f.cube),
             f.cube.distance(f.target),
             grasping(contacts),
@@ -849,7 +900,7 @@ impl History {
 
 /// The outcome after step `t` of `cfg.max_steps` (Pick-and-Lift's pushing rule only with
 /// `cfg.push_terminates`).
-pub fn outcome(task: Task, f: &Facts, h: &History, t: u32, cfg: &EnvConfig) -> Outcome {
+pub fn outcome(task: Ur3Task, f: &Facts, h: &History, t: u32, cfg: &EnvConfig) -> Outcome {
     if f.cube_in_target {
         return Outcome::Success;
     }
@@ -857,13 +908,13 @@ pub fn outcome(task: Task, f: &Facts, h: &History, t: u32, cfg: &EnvConfig) -> O
         return Outcome::Failure(Failure::CubeFell);
     }
     match task {
-        Task::PickAndDrag => {
+        Ur3Task::PickAndDrag => {
             let untouched = !f.stick_contacts[0] && !f.stick_contacts[1];
             if h.stick_lifted && untouched && f.stick_on_table {
                 return Outcome::Failure(Failure::StickDropped);
             }
         }
-        _ => {
+        Ur3Task::PickAndLift => {
             let moved = (f.cube.truncate() - h.cube_start.truncate()).length();
             let untouched = !f.cube_contacts[0] && !f.cube_contacts[1];
             if cfg.push_terminates && moved > PUSH_LIMIT && untouched {
@@ -880,6 +931,7 @@ pub fn outcome(task: Task, f: &Facts, h: &History, t: u32, cfg: &EnvConfig) -> O
 
 /// Pick-and-Lift or Pick-and-Drag behind the [`Env`] trait.
 pub struct Ur3Env {
+    task: Ur3Task,
     spec: EnvSpec,
     cfg: EnvConfig,
     scene: Scene,
@@ -889,13 +941,13 @@ pub struct Ur3Env {
 }
 
 impl Ur3Env {
-    pub fn new(task: Task, cfg: EnvConfig) -> Self {
+    pub fn new(task: Ur3Task, cfg: EnvConfig) -> Self {
         let (z_dim, term_names) = match task {
-            Task::PickAndDrag => (7, DRAG_TERMS),
-            _ => (5, LIFT_TERMS),
+            Ur3Task::PickAndDrag => (7, DRAG_TERMS),
+            Ur3Task::PickAndLift => (5, LIFT_TERMS),
         };
         let spec = EnvSpec {
-            task,
+            task: task.task(),
             state_dim: state::paper_dim(task) + cfg.time_feature as usize,
             z_dim,
             action_dim: match cfg.action_space {
@@ -909,6 +961,7 @@ impl Ur3Env {
         let layout = Layout::sample(task, &mut Rng::new(0));
         let scene = Scene::build(&cfg, &layout);
         Self {
+            task,
             spec,
             cfg,
             scene,
@@ -916,6 +969,11 @@ impl Ur3Env {
             t: 0,
             layout,
         }
+    }
+
+    /// Which of the two tasks this env is.
+    pub fn task(&self) -> Ur3Task {
+        self.task
     }
 
     /// The simulated scene (for rendering, the expert and tests).
@@ -981,7 +1039,7 @@ impl Ur3Env {
         debug_assert_eq!(state.len(), self.spec.state_dim);
         Observation {
             state,
-            z: heuristic(self.spec.task, f),
+            z: heuristic(self.task, f),
         }
     }
 }
@@ -992,7 +1050,7 @@ impl Env for Ur3Env {
     }
 
     fn reset(&mut self, seed: u64) -> Observation {
-        let layout = Layout::sample(self.spec.task, &mut Rng::new(seed));
+        let layout = Layout::sample(self.task, &mut Rng::new(seed));
         self.reset_to(layout)
     }
 
@@ -1008,7 +1066,7 @@ impl Env for Ur3Env {
             ActionSpace::Cartesian => {
                 let q = self.scene.joints().0.map(|x| x as f64);
                 let dt = self.cfg.control_dt as f64;
-                let v = cartesian::joint_velocities(self.spec.task, &q, action, dt, scale as f64);
+                let v = cartesian::joint_velocities(self.task, &q, action, dt, scale as f64);
                 (v, action[cartesian::ACTION_DIM - 1])
             }
         };
@@ -1017,11 +1075,11 @@ impl Env for Ur3Env {
         self.t += 1;
         let f = self.scene.facts();
         self.history.observe(&f);
-        let terms = reward_terms(self.spec.task, &f, self.t);
-        let outcome = outcome(self.spec.task, &f, &self.history, self.t, &self.cfg);
+        let terms = reward_terms(self.task, &f, self.t);
+        let outcome = outcome(self.task, &f, &self.history, self.t, &self.cfg);
         Step {
             obs: self.observe(&f),
-            reward: step_reward(self.spec.task, &terms, outcome, &self.cfg),
+            reward: step_reward(self.task, &terms, outcome, &self.cfg),
             terms,
             outcome,
         }
@@ -1054,9 +1112,42 @@ mod tests {
     }
 
     #[test]
+    fn term_indices_name_the_terms() {
+        use term::*;
+        for (names, at) in [
+            (
+                LIFT_TERMS,
+                &[
+                    ("reaching", REACHING),
+                    ("fingers", FINGERS),
+                    ("grasping", GRASPING),
+                    ("moving", LIFT_MOVING),
+                    ("success_bonus", LIFT_SUCCESS),
+                ][..],
+            ),
+            (
+                DRAG_TERMS,
+                &[
+                    ("reaching", REACHING),
+                    ("fingers", FINGERS),
+                    ("grasping", GRASPING),
+                    ("moving_stick_cube", DRAG_MOVING_STICK_CUBE),
+                    ("moving_cube_target", DRAG_MOVING_CUBE_TARGET),
+                    ("success_bonus", DRAG_SUCCESS),
+                ][..],
+            ),
+        ] {
+            assert_eq!(names.len(), at.len());
+            for (name, i) in at {
+                assert_eq!(names[*i], *name);
+            }
+        }
+    }
+
+    #[test]
     fn lift_reward_terms() {
         let f = facts();
-        let r = reward_terms(Task::PickAndLift, &f, 7);
+        let r = reward_terms(Ur3Task::PickAndLift, &f, 7);
         assert_eq!(r[0], 0.0, "reaching: gripper at the cube");
         assert!(
             (r[1] - 1.0).abs() < 1e-6,
@@ -1072,7 +1163,7 @@ mod tests {
         g.cube_contacts = [true, false];
         g.cube = f.gripper + Vector::new(0.1, 0.0, 0.0);
         g.cube_in_target = true;
-        let r = reward_terms(Task::PickAndLift, &g, 7);
+        let r = reward_terms(Ur3Task::PickAndLift, &g, 7);
         assert!((r[0] + 0.1).abs() < 1e-6);
         assert_eq!(r[2], 0.0, "one pad is not a grasp");
         assert_eq!(r[4], T_MAX - 7.0, "success pays T_max - step");
@@ -1088,7 +1179,7 @@ mod tests {
     fn drag_reward_terms_use_the_stick() {
         let mut f = facts();
         f.stick_contacts = [true, true];
-        let r = reward_terms(Task::PickAndDrag, &f, 3);
+        let r = reward_terms(Ur3Task::PickAndDrag, &f, 3);
         assert!((r[0] + 0.2).abs() < 1e-6, "reaching the stick");
         assert!(
             (r[1] + 1.0).abs() < 1e-5,
@@ -1099,12 +1190,12 @@ mod tests {
         assert!((r[4] + 0.1).abs() < 1e-6, "moving: cube to target");
         assert_eq!(r[5], 0.0);
         f.cube_in_target = true;
-        assert_eq!(reward_terms(Task::PickAndDrag, &f, 3)[5], T_MAX - 3.0);
+        assert_eq!(reward_terms(Ur3Task::PickAndDrag, &f, 3)[5], T_MAX - 3.0);
     }
 
     #[test]
     fn the_failure_penalty_comes_off_failure_steps_only() {
-        let lift = Task::PickAndLift;
+        let lift = Ur3Task::PickAndLift;
         let terms = [-0.5, 0.25, 1.0, -0.25, 0.0, 0.0];
         let pushed = Outcome::Failure(Failure::CubePushed);
         let paper = EnvConfig::default();
@@ -1140,7 +1231,7 @@ mod tests {
         assert_eq!(step_reward(lift, &won, Outcome::Success, &scaled), 30.5);
         let drag_won = [-0.5, 0.25, 1.0, -0.25, -0.5, 10.0];
         assert_eq!(
-            step_reward(Task::PickAndDrag, &drag_won, Outcome::Success, &scaled),
+            step_reward(Ur3Task::PickAndDrag, &drag_won, Outcome::Success, &scaled),
             30.0
         );
     }
@@ -1148,14 +1239,14 @@ mod tests {
     #[test]
     fn heuristics() {
         let f = facts();
-        let z = heuristic(Task::PickAndLift, &f);
+        let z = heuristic(Ur3Task::PickAndLift, &f);
         assert_eq!(z.len(), 5);
         assert_eq!(z[0], 0.0);
         assert!((z[1] - 0.1).abs() < 1e-6);
         assert_eq!(z[2], 1.0);
         assert!((z[3] - 1.0).abs() < 1e-6);
         assert_eq!(z[4], 1.0, "pointing down");
-        let z = heuristic(Task::PickAndDrag, &f);
+        let z = heuristic(Ur3Task::PickAndDrag, &f);
         assert_eq!(z.len(), 7);
         let d = |a: f32, b: f32| assert!((a - b).abs() < 1e-6, "{a} vs {b}");
         d(z[0], 0.2);
@@ -1180,7 +1271,7 @@ mod tests {
             stick_lifted: false,
         };
         let paper = EnvConfig::default();
-        let lift = |f: &Facts, h: &History, t| outcome(Task::PickAndLift, f, h, t, &paper);
+        let lift = |f: &Facts, h: &History, t| outcome(Ur3Task::PickAndLift, f, h, t, &paper);
         let mut f = facts();
         assert_eq!(lift(&f, &h, 5), Outcome::Running);
         assert_eq!(lift(&f, &h, 100), Outcome::TimeOut);
@@ -1206,7 +1297,7 @@ mod tests {
             ..EnvConfig::default()
         };
         assert_eq!(
-            outcome(Task::PickAndLift, &f, &h, 5, &no_push_rule),
+            outcome(Ur3Task::PickAndLift, &f, &h, 5, &no_push_rule),
             Outcome::Running,
             "env.push_terminates = false"
         );
@@ -1217,7 +1308,7 @@ mod tests {
             "small nudges are allowed"
         );
         // Pick-and-Drag: a stick on the table is only dropped after it was lifted.
-        let drag = |f: &Facts, h: &History| outcome(Task::PickAndDrag, f, h, 5, &paper);
+        let drag = |f: &Facts, h: &History| outcome(Ur3Task::PickAndDrag, f, h, 5, &paper);
         let f = facts();
         assert_eq!(drag(&f, &h), Outcome::Running);
         let mut held = facts();
