@@ -649,3 +649,60 @@ fn stopped_by_a_terminal(signal: i32) {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_full_disk_is_named_and_leaves_no_debris() {
+    // Issue: on a full disk replay panicked (exit 101) with an empty log, and 0-byte
+    // counter files and a stray replay.tmp were left. /dev/full stands in for the disk:
+    // every write to it fails with ENOSPC. It takes the place of replay's stdout, of the
+    // temporary file of its first counters and of the first checkpoint's replay.tmp.
+    let id = unique("full");
+    let dir = run_dir(&id);
+    let first = dir.join("checkpoints").join(format!("{:010}", 5));
+    for d in [&first, &dir.join("counters"), &dir.join("logs")] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    for link in [
+        first.join("replay.tmp"),
+        dir.join("counters/replay.json.tmp"),
+        dir.join("logs/replay.out"),
+    ] {
+        std::os::unix::fs::symlink("/dev/full", link).unwrap();
+    }
+    let child = launch(
+        &id,
+        &[
+            "train.total_env_steps=1000000",
+            "algo.gradient_steps=20",
+            "train.checkpoint_every=5",
+        ],
+    );
+    let (code, _, stderr) = finish(child, &id);
+    assert_eq!(code, Some(1), "{stderr}");
+    let log = |name: &str| std::fs::read_to_string(dir.join("logs").join(name)).unwrap();
+    let (replay, learner) = (log("replay.log"), log("learner.log"));
+    assert!(
+        replay.contains("No space left on device") && !replay.contains("panicked"),
+        "replay names the full disk: {replay}"
+    );
+    assert!(
+        learner.contains("could not save its buffer for checkpoint 5"),
+        "{learner}"
+    );
+    assert!(!first.join("replay.tmp").exists(), "a stray replay.tmp");
+    for entry in std::fs::read_dir(dir.join("counters")).unwrap() {
+        let path = entry.unwrap().path();
+        assert!(
+            path.extension().is_some_and(|e| e == "json"),
+            "left behind: {}",
+            path.display()
+        );
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            serde_json::from_str::<serde_json::Value>(&text).is_ok(),
+            "{}: {text:?}",
+            path.display()
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
