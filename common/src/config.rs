@@ -242,6 +242,18 @@ pub struct AlgoConfig {
     /// variances that the learner keeps (from its batches) and sends with the policy
     /// weights (R: false).
     pub normalize_observations: bool,
+    /// The passes the losses are differentiated with: `fast` (hand-written) or
+    /// `reference` (the readable autograd losses of `learner::reference`; slower, the same
+    /// updates up to float rounding).
+    pub backend: Backend,
+}
+
+/// How the learner differentiates its losses (`algo.backend`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Backend {
+    Fast,
+    Reference,
 }
 
 impl Default for AlgoConfig {
@@ -259,6 +271,7 @@ impl Default for AlgoConfig {
             random_steps: 0,
             normalize_observations: false,
             n_step: 1,
+            backend: Backend::Fast,
         }
     }
 }
@@ -1133,6 +1146,7 @@ mod tests {
                 ">= 1",
             ),
             ("runtime.max_backlog=257", "runtime.max_backlog", "0..=256"),
+            ("algo.backend=\"jax\"", "algo.backend", "reference"),
             (
                 "runtime.samples_per_insert=-1",
                 "runtime.samples_per_insert",

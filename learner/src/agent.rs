@@ -2,19 +2,19 @@
 //! Polyak targets and an entropy temperature. Every method is built from these pieces;
 //! each piece reads like its equation, and the methods add their own reward terms.
 //!
-//! The passes are the hand-written ones of [`crate::manual`] (libtorch for the matmuls,
-//! loops for the rest); `tests/gradients.rs` checks them against autograd on
-//! [`GaussianPolicy::sample`] and [`TwinCritic::forward`].
+//! Two backends (`algo.backend`): the fast hand-written passes of [`crate::manual`]
+//! (libtorch for the matmuls, loops for the rest), and the readable autograd losses of
+//! [`crate::reference`] on the same parameters, drawing the same noise;
+//! `tests/gradients.rs` holds the first to the second.
 
 use crate::manual::{self, data, data_mut, mlp_layers, tensor, twin_layers, Net};
-use crate::nets::{GaussianPolicy, TwinCritic};
+use crate::nets::{gaussian_log_density, GaussianPolicy, TwinCritic};
 use crate::optim::{Adam, Temperature};
-use common::config::{AlgoConfig, NetworkConfig};
+use crate::reference;
+use common::config::{AlgoConfig, Backend, NetworkConfig};
 use common::policy::{LOG_STD_MAX, LOG_STD_MIN};
 use common::Rng;
-use tch::Tensor;
-
-const HALF_LOG_2PI: f32 = 0.918_938_5;
+use tch::{Kind, Tensor};
 
 /// Scalars of one agent's step, for the metrics.
 #[derive(Clone, Copy, Debug, Default)]
@@ -39,8 +39,21 @@ impl SacStats {
     }
 }
 
-/// A method's own term in the policy objective (maximized with the Q value), per sample,
-/// with its partial derivatives in the pre-squash sample u ([B, A]) and in log N(u) ([B]).
+/// A method's own term in the policy objective and in the soft value of its critic
+/// (EBE-AC's information bonus), weighted by [`PolicyBonus::weight`], in the form of each
+/// backend.
+pub trait PolicyBonus {
+    /// Its weight in the objective (EBE-AC's beta).
+    fn weight(&self) -> f64;
+    /// Per sample, with its derivatives (the fast passes).
+    fn fast(&self, s: Sampled) -> Bonus;
+    /// As a tensor [B, 1] of the pre-squash sample u [B, A] and log N(u) [B, 1], for
+    /// autograd (the reference).
+    fn reference(&self, u: &Tensor, log_n: &Tensor) -> Tensor;
+}
+
+/// A method's own term (unweighted), per sample, with its partial derivatives in the
+/// pre-squash sample u ([B, A]) and in log N(u) ([B]).
 pub struct Bonus {
     pub value: Vec<f32>,
     pub d_u: Vec<f32>,
@@ -86,6 +99,16 @@ pub struct SacAgent {
     action: usize,
     gamma: f64,
     tau: f64,
+    backend: Backend,
+}
+
+/// One policy gradient: the gradient, the loss, mean log pi and the mean (unweighted)
+/// bonus term.
+pub struct PolicyGradient {
+    pub grad: Tensor,
+    pub loss: f64,
+    pub log_prob: f64,
+    pub bonus: f64,
 }
 
 impl SacAgent {
@@ -122,6 +145,7 @@ impl SacAgent {
             action,
             gamma: algo.gamma,
             tau: algo.tau,
+            backend: algo.backend,
         }
     }
 
@@ -151,7 +175,7 @@ impl SacAgent {
                 let eps = self.noise.normal() as f32;
                 let u = row[i] + std * eps;
                 let a = tanh(u);
-                log_n += -0.5 * eps * eps - log_std - HALF_LOG_2PI;
+                log_n += gaussian_log_density(eps, log_std);
                 log_det += log_one_minus_tanh_squared(u, a);
                 d.eps.push(eps);
                 d.u.push(u);
@@ -202,25 +226,28 @@ impl SacAgent {
     }
 
     /// The soft value of next inputs under the targets, without gradients:
-    /// `min_j Qbar_j(x', a') - w log pi(a'|x')` with `a' ~ pi(.|x')`; `extra` may add a
-    /// method's term evaluated at the same sample a' (EBE-AC's information bonus).
-    pub fn soft_target_value(
-        &mut self,
-        x2: &Tensor,
-        extra: impl FnOnce(Sampled) -> Option<Vec<f32>>,
-    ) -> Tensor {
+    /// `min_j Qbar_j(x', a') - w log pi(a'|x') + beta bonus(a')` with `a' ~ pi(.|x')`
+    /// (`bonus`: a method's term at the same sample a', EBE-AC's information bonus).
+    pub fn soft_target_value(&mut self, x2: &Tensor, bonus: Option<&dyn PolicyBonus>) -> Tensor {
+        let w = self.temperature.value();
+        if self.backend == Backend::Reference {
+            let next = self.policy.sample(x2, &mut self.noise);
+            let b = bonus.map(|b| b.reference(&next.u, &next.gaussian_log_prob) * b.weight());
+            return reference::soft_value(&self.target, x2, &next, w, b.as_ref());
+        }
         let d = self.draw(x2);
         let xa = Tensor::cat(&[x2, &self.actions(&d)], 1);
         let [(_, q0), (_, q1)] = self.twin(true, &xa);
-        let w = self.temperature.value() as f32;
         let mut v: Vec<f32> = (0..q0.len())
-            .map(|b| q0[b].min(q1[b]) - w * d.log_prob[b])
+            .map(|b| q0[b].min(q1[b]) - w as f32 * d.log_prob[b])
             .collect();
-        if let Some(e) = extra(Sampled {
-            u: &d.u,
-            log_n: &d.log_n,
-        }) {
-            v.iter_mut().zip(e).for_each(|(v, e)| *v += e);
+        if let Some(b) = bonus {
+            let beta = b.weight() as f32;
+            let e = b.fast(Sampled {
+                u: &d.u,
+                log_n: &d.log_n,
+            });
+            v.iter_mut().zip(e.value).for_each(|(v, e)| *v += beta * e);
         }
         tensor(&v, v.len(), 1)
     }
@@ -240,6 +267,15 @@ impl SacAgent {
     /// The gradient of the critic loss of [`Self::update_critic`], the loss and mean Q.
     pub fn critic_gradient(&mut self, x: &Tensor, a: &Tensor, y: &Tensor) -> (Tensor, f64, f64) {
         let xa = Tensor::cat(&[x, a], 1);
+        if self.backend == Backend::Reference {
+            let loss = reference::critic_loss(&self.critic, x, a, y);
+            let q = self.critic.forward_with(&self.critic.params.detach(), &xa);
+            return (
+                reference::gradient(&loss, &self.critic.params),
+                loss.double_value(&[]),
+                q.mean(Kind::Float).double_value(&[]),
+            );
+        }
         let y = y.contiguous();
         let y = data(&y);
         let rows = y.len();
@@ -260,38 +296,60 @@ impl SacAgent {
         (grad.shallow_clone(), loss, sum_q / (2 * rows) as f64)
     }
 
-    /// The policy minimizes `mean(w log pi(a~|x) - bonus(a~) - min_j Q_j(x, a~))` with `a~`
-    /// reparameterized and the critics held fixed. `bonus` may add a method's own term
-    /// (EBE-AC's information bonus) with its derivatives. Returns (loss, mean log pi).
+    /// The policy minimizes `mean(w log pi(a~|x) - beta bonus(a~) - min_j Q_j(x, a~))`
+    /// with `a~` reparameterized and the critics held fixed (`bonus`: a method's own term,
+    /// EBE-AC's information bonus). Returns (loss, mean log pi, mean bonus).
     pub fn update_policy(
         &mut self,
         x: &Tensor,
-        bonus: impl FnOnce(Sampled) -> Option<Bonus>,
-    ) -> (f64, f64) {
-        let (grad, loss, log_prob) = self.policy_gradient(x, bonus);
-        self.policy_opt.step(&mut self.policy.net.params, &grad);
-        (loss, log_prob)
+        bonus: Option<&dyn PolicyBonus>,
+    ) -> (f64, f64, f64) {
+        let g = self.policy_gradient(x, bonus);
+        self.policy_opt.step(&mut self.policy.net.params, &g.grad);
+        (g.loss, g.log_prob, g.bonus)
     }
 
     /// The gradient of the policy loss of [`Self::update_policy`] (drawing the sample's
-    /// noise from [`Self::noise`]), the loss and the mean log pi.
+    /// noise from [`Self::noise`]) with the loss, mean log pi and mean bonus.
     pub fn policy_gradient(
         &mut self,
         x: &Tensor,
-        bonus: impl FnOnce(Sampled) -> Option<Bonus>,
-    ) -> (Tensor, f64, f64) {
+        bonus: Option<&dyn PolicyBonus>,
+    ) -> PolicyGradient {
+        let w = self.temperature.value();
+        if self.backend == Backend::Reference {
+            let s = self.policy.sample(x, &mut self.noise);
+            let term = bonus.map(|b| b.reference(&s.u, &s.gaussian_log_prob));
+            let weighted = term.as_ref().zip(bonus).map(|(t, b)| t * b.weight());
+            let loss = reference::policy_loss(&self.critic, x, &s, w, weighted.as_ref());
+            let mean = |t: &Tensor| t.mean(Kind::Float).double_value(&[]);
+            return PolicyGradient {
+                grad: reference::gradient(&loss, &self.policy.net.params),
+                loss: loss.double_value(&[]),
+                log_prob: mean(&s.log_prob),
+                bonus: term.as_ref().map_or(0.0, mean),
+            };
+        }
         let d = self.draw(x);
         let (rows, n) = (d.log_n.len(), self.action);
-        let w = self.temperature.value() as f32;
+        let w = w as f32;
         let g = 1.0 / rows as f32;
 
+        // The bonus's value and derivatives, weighted.
         let (mut bonus_sum, mut gu, mut gl) = (0.0f64, vec![0.0f32; rows * n], vec![0.0f32; rows]);
-        if let Some(b) = bonus(Sampled {
-            u: &d.u,
-            log_n: &d.log_n,
-        }) {
-            bonus_sum = b.value.iter().map(|&v| v as f64).sum();
-            (gu, gl) = (b.d_u, b.d_log_n);
+        let mut term_mean = 0.0;
+        if let Some(b) = bonus {
+            let beta = b.weight() as f32;
+            let mut t = b.fast(Sampled {
+                u: &d.u,
+                log_n: &d.log_n,
+            });
+            term_mean = t.value.iter().map(|&v| v as f64).sum::<f64>() / rows.max(1) as f64;
+            for v in t.value.iter_mut().chain(&mut t.d_u).chain(&mut t.d_log_n) {
+                *v *= beta;
+            }
+            bonus_sum = t.value.iter().map(|&v| v as f64).sum();
+            (gu, gl) = (t.d_u, t.d_log_n);
         }
 
         // The critics at (x, a~): d(-min_j Q_j)/da through the critic that is smaller.
@@ -354,9 +412,12 @@ impl SacAgent {
             Some((grad_net, grad)),
             false,
         );
-        let grad = grad.shallow_clone();
-        let loss = (w as f64 * sum_logp - sum_q - bonus_sum) / rows as f64;
-        (grad, loss, sum_logp / rows as f64)
+        PolicyGradient {
+            grad: grad.shallow_clone(),
+            loss: (w as f64 * sum_logp - sum_q - bonus_sum) / rows as f64,
+            log_prob: sum_logp / rows as f64,
+            bonus: term_mean,
+        }
     }
 
     /// Polyak averaging of the target critics: `theta_bar <- (1 - tau) theta_bar + tau theta`.
@@ -377,10 +438,10 @@ impl SacAgent {
         not_done: &Tensor,
         x2: &Tensor,
     ) -> SacStats {
-        let v2 = self.soft_target_value(x2, |_| None);
+        let v2 = self.soft_target_value(x2, None);
         let y = self.td_target(reward, not_done, &v2);
         let (critic_loss, mean_q) = self.update_critic(x, a, &y);
-        let (actor_loss, log_prob) = self.update_policy(x, |_| None);
+        let (actor_loss, log_prob, _) = self.update_policy(x, None);
         self.temperature.update(log_prob);
         self.update_target();
         SacStats {

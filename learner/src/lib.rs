@@ -18,6 +18,7 @@ pub mod nets;
 pub mod optim;
 pub mod plot;
 pub mod progress;
+pub mod reference;
 pub mod results;
 pub mod run_dir;
 pub mod runtime;

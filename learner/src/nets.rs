@@ -7,7 +7,20 @@ use common::Rng;
 use tch::{Kind, Tensor};
 
 /// ln(2 pi) / 2.
-const HALF_LOG_2PI: f64 = 0.918_938_533_204_672_8;
+pub const HALF_LOG_2PI: f64 = 0.918_938_533_204_672_8;
+
+/// log N(x; mu, sigma) of one coordinate from z = (x - mu) / sigma and log sigma:
+///   -z^2 / 2 - log sigma - ln(2 pi) / 2
+/// The scalar form for the fast passes; [`standardized_log_prob`] is the tensor form.
+pub fn gaussian_log_density(z: f32, log_std: f32) -> f32 {
+    -0.5 * z * z - log_std - HALF_LOG_2PI as f32
+}
+
+/// [`gaussian_log_density`] over tensors of z and log sigma, summed over the last
+/// dimension, shape [B, 1].
+pub fn standardized_log_prob(z: &Tensor, log_std: &Tensor) -> Tensor {
+    (z.square() * -0.5 - log_std - HALF_LOG_2PI).sum_dim_intlist(-1, true, Kind::Float)
+}
 
 /// Uniform(-1/sqrt(fan_in), 1/sqrt(fan_in)) for every weight and bias: PyTorch's
 /// `nn.Linear` default, drawn from our own seeded stream.
@@ -87,8 +100,7 @@ pub fn standard_normal(rng: &mut Rng, shape: &[i64]) -> Tensor {
 
 /// log N(u; mean, exp(log_std)) summed over the action dims, shape [B, 1].
 pub fn gaussian_log_prob(u: &Tensor, mean: &Tensor, log_std: &Tensor) -> Tensor {
-    let z = (u - mean) * (-log_std).exp();
-    (z.square() * -0.5 - log_std - HALF_LOG_2PI).sum_dim_intlist(-1, true, Kind::Float)
+    standardized_log_prob(&((u - mean) * (-log_std).exp()), log_std)
 }
 
 /// sum log(1 - tanh(u)^2) in the stable form 2 (ln 2 - u - softplus(-2u)), shape [B, 1].
@@ -155,8 +167,7 @@ impl GaussianPolicy {
         let eps = standard_normal(noise, &mean.size());
         let u = &mean + log_std.exp() * &eps;
         // log N(u; mean, std) with (u - mean) / std = eps exactly.
-        let gaussian_log_prob =
-            (eps.square() * -0.5 - &log_std - HALF_LOG_2PI).sum_dim_intlist(-1, true, Kind::Float);
+        let gaussian_log_prob = standardized_log_prob(&eps, &log_std);
         let log_prob = &gaussian_log_prob - tanh_log_det(&u);
         PolicySample {
             action: u.tanh(),
@@ -281,5 +292,5 @@ impl Discriminator {
 
 /// log p(k) for the skill prior N(0, I), shape [B, 1].
 pub fn standard_normal_log_prob(k: &Tensor) -> Tensor {
-    (k.square() * -0.5 - HALF_LOG_2PI).sum_dim_intlist(-1, true, Kind::Float)
+    standardized_log_prob(k, &k.zeros_like())
 }

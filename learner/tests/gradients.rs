@@ -1,13 +1,15 @@
-//! The hand-written passes of the SAC pieces against libtorch's autograd on the plain
-//! (readable) networks: same losses, same gradients.
+//! The fast hand-written passes held to the readable autograd losses of
+//! `learner::reference`: the same losses and gradients piece by piece (an agent of each
+//! backend from the same seed draws the same noise), and whole updates of every method
+//! that stay together over many steps.
 
-use common::config::{AlgoConfig, NetworkConfig};
-use common::Rng;
-use learner::agent::SacAgent;
-use learner::methods::ebe_ac::information;
-use learner::nets::{gaussian_log_prob, TwinCritic};
+use common::config::{AlgoConfig, Backend, Config, Method, MiEstimator, NetworkConfig};
+use common::{Rng, Transition};
+use learner::agent::{Bonus, PolicyBonus, SacAgent, Sampled};
+use learner::batch::{Batch, Dims};
+use learner::methods::{self, ebe_ac::information};
 use learner::optim::Temperature;
-use tch::{Kind, Tensor};
+use tch::Tensor;
 
 fn randn(rng: &mut Rng, rows: i64, cols: i64, scale: f64) -> Tensor {
     let v: Vec<f32> = (0..rows * cols)
@@ -16,122 +18,197 @@ fn randn(rng: &mut Rng, rows: i64, cols: i64, scale: f64) -> Tensor {
     Tensor::from_slice(&v).view([rows, cols])
 }
 
-/// The mixture information bonus written with tensor ops, for autograd.
-fn information_reference(
-    plain: &SacAgent,
-    eps: f64,
-    x_s: &Tensor,
-    u: &Tensor,
-    log_n_z: &Tensor,
-) -> Tensor {
-    let (mean, log_std) = plain
-        .policy
-        .distribution_with(&plain.policy.net.params.detach(), x_s);
-    let log_n_s = gaussian_log_prob(u, &mean, &log_std);
-    let mixture =
-        Tensor::cat(&[&log_n_s + (1.0 - eps).ln(), log_n_z + eps.ln()], 1).logsumexp(1, true);
-    log_n_z - mixture
-}
-
-fn close(a: &Tensor, b: &Tensor, what: &str) {
+fn close(a: &Tensor, b: &Tensor, tol: f64, what: &str) {
     let err = (a - b).abs().max().double_value(&[]);
     let scale = b.abs().max().double_value(&[]).max(1e-3);
     assert!(
-        err <= 1e-4 * scale,
+        err <= tol * scale,
         "{what}: max error {err} (scale {scale})"
     );
 }
 
-fn agent(hidden: Vec<usize>) -> SacAgent {
+fn agent(hidden: Vec<usize>, backend: Backend) -> SacAgent {
     let net = NetworkConfig {
         actor_hidden: vec![32, 24],
         critic_hidden: hidden,
         discriminator_hidden: vec![16],
     };
-    SacAgent::new(
-        9,
-        3,
-        &net,
-        &AlgoConfig::default(),
-        Temperature::Fixed(0.3),
-        &mut Rng::new(2),
-    )
+    let algo = AlgoConfig {
+        backend,
+        ..AlgoConfig::default()
+    };
+    SacAgent::new(9, 3, &net, &algo, Temperature::Fixed(0.3), &mut Rng::new(2))
+}
+
+/// EBE-AC's information bonus of pi_s `pi_s` at inputs `x_s`, weight 0.7.
+struct Info<'a> {
+    pi_s: &'a SacAgent,
+    estimator: MiEstimator,
+    x_s: &'a Tensor,
+}
+
+impl PolicyBonus for Info<'_> {
+    fn weight(&self) -> f64 {
+        0.7
+    }
+    fn fast(&self, s: Sampled) -> Bonus {
+        information(self.pi_s, self.estimator, 0.1, self.x_s, s)
+    }
+    fn reference(&self, u: &Tensor, log_n: &Tensor) -> Tensor {
+        learner::reference::information(&self.pi_s.policy, self.estimator, 0.1, self.x_s, u, log_n)
+    }
 }
 
 #[test]
-fn critic_gradient_matches_autograd() {
+fn critic_gradient_matches_the_reference() {
     for hidden in [vec![16], vec![16, 8]] {
-        let mut a = agent(hidden);
+        let (mut fast, mut reference) = (
+            agent(hidden.clone(), Backend::Fast),
+            agent(hidden, Backend::Reference),
+        );
         let mut rng = Rng::new(4);
         let (x, act, y) = (
             randn(&mut rng, 64, 9, 1.0),
             randn(&mut rng, 64, 3, 0.5),
             randn(&mut rng, 64, 1, 2.0),
         );
-        let (grad, loss, _) = a.critic_gradient(&x, &act, &y);
-        let q = a.critic.forward(&Tensor::cat(&[&x, &act], 1));
-        let reference = (&q - y.view([1, -1]))
-            .square()
-            .mean_dim(1, false, Kind::Float)
-            .sum(Kind::Float);
-        let auto = Tensor::run_backward(&[&reference], &[&a.critic.params], false, false);
-        assert!((loss - reference.double_value(&[])).abs() < 1e-4 * loss.abs().max(1.0));
-        close(&grad, &auto[0], "critic gradient");
+        let (grad, loss, mean_q) = fast.critic_gradient(&x, &act, &y);
+        let (want, want_loss, want_q) = reference.critic_gradient(&x, &act, &y);
+        assert!((loss - want_loss).abs() < 1e-4 * want_loss.abs().max(1.0));
+        assert!((mean_q - want_q).abs() < 1e-4 * want_q.abs().max(1.0));
+        close(&grad, &want, 1e-4, "critic gradient");
     }
 }
 
 #[test]
-fn policy_gradient_matches_autograd_with_and_without_a_bonus() {
-    let mut a = agent(vec![16]);
-    let plain = agent(vec![16]);
+fn policy_gradient_matches_the_reference_with_and_without_a_bonus() {
+    let pi_s = agent(vec![16], Backend::Fast);
     let mut rng = Rng::new(5);
     let x = randn(&mut rng, 128, 9, 1.0);
-    for with_bonus in [false, true] {
-        // The autograd reference: the same noise, the same objective.
-        let mut noise = a.noise.clone();
-        let s = a.policy.sample(&x, &mut noise);
-        let q = TwinCritic::min(
-            &a.critic
-                .forward_with(&a.critic.params.detach(), &Tensor::cat(&[&x, &s.action], 1)),
+    for estimator in [None, Some(MiEstimator::Mixture), Some(MiEstimator::Kl)] {
+        let (mut fast, mut reference) = (
+            agent(vec![16], Backend::Fast),
+            agent(vec![16], Backend::Reference),
         );
-        let mut objective = &s.log_prob * 0.3 - q;
-        let x_s = x.shallow_clone(); // pi_s of the same input size here
-        if with_bonus {
-            objective -= information_reference(&plain, 0.1, &x_s, &s.u, &s.gaussian_log_prob);
-        }
-        let reference = objective.mean(Kind::Float);
-        let auto = Tensor::run_backward(&[&reference], &[&a.policy.net.params], false, false);
-
-        let mixture = common::config::MiEstimator::Mixture;
-        let (grad, loss, _) = a.policy_gradient(&x, |sample| {
-            with_bonus.then(|| information(&plain, mixture, 0.1, &x_s, sample))
+        let info = estimator.map(|estimator| Info {
+            pi_s: &pi_s,
+            estimator,
+            x_s: &x,
         });
-        assert!(
-            (loss - reference.double_value(&[])).abs() < 1e-4 * loss.abs().max(1.0),
-            "loss {loss} vs {}",
-            reference.double_value(&[])
+        let bonus = info.as_ref().map(|b| b as &dyn PolicyBonus);
+        let (got, want) = (
+            fast.policy_gradient(&x, bonus),
+            reference.policy_gradient(&x, bonus),
         );
-        close(
-            &grad,
-            &auto[0],
-            if with_bonus {
-                "policy gradient with bonus"
-            } else {
-                "policy gradient"
-            },
-        );
+        let what = format!("policy gradient, bonus {estimator:?}");
+        for (a, b) in [
+            (got.loss, want.loss),
+            (got.log_prob, want.log_prob),
+            (got.bonus, want.bonus),
+        ] {
+            assert!(
+                (a - b).abs() < 1e-4 * b.abs().max(1.0),
+                "{what}: {a} vs {b}"
+            );
+        }
+        close(&got.grad, &want.grad, 1e-4, &what);
     }
 }
 
 #[test]
-fn soft_target_value_matches_the_networks() {
-    let mut a = agent(vec![16]);
+fn soft_target_value_matches_the_reference() {
+    let pi_s = agent(vec![16], Backend::Fast);
     let mut rng = Rng::new(6);
     let x2 = randn(&mut rng, 32, 9, 1.0);
-    let mut noise = a.noise.clone();
-    let s = a.policy.sample(&x2, &mut noise);
-    let q = TwinCritic::min(&a.target.forward(&Tensor::cat(&[&x2, &s.action], 1)));
-    let want = (q - &s.log_prob * 0.3).detach();
-    let v = a.soft_target_value(&x2, |_| None);
-    close(&v, &want, "soft value");
+    let info = Info {
+        pi_s: &pi_s,
+        estimator: MiEstimator::Mixture,
+        x_s: &x2,
+    };
+    for bonus in [None, Some(&info as &dyn PolicyBonus)] {
+        let (mut fast, mut reference) = (
+            agent(vec![16], Backend::Fast),
+            agent(vec![16], Backend::Reference),
+        );
+        let want = reference.soft_target_value(&x2, bonus);
+        close(
+            &fast.soft_target_value(&x2, bonus),
+            &want,
+            1e-4,
+            "soft value",
+        );
+    }
+}
+
+/// A batch of random transitions (every array filled; the learner reads its sizes).
+fn batch(rng: &mut Rng) -> Vec<Transition> {
+    (0..64)
+        .map(|_| {
+            let mut t = Transition::default();
+            for v in t
+                .state
+                .iter_mut()
+                .chain(&mut t.next_state)
+                .chain(&mut t.z)
+                .chain(&mut t.next_z)
+                .chain(&mut t.skill)
+            {
+                *v = rng.normal() as f32;
+            }
+            for v in &mut t.action {
+                *v = rng.range(-0.9, 0.9) as f32;
+            }
+            t.reward = rng.normal() as f32;
+            t
+        })
+        .collect()
+}
+
+#[test]
+fn every_method_trains_the_same_in_both_backends() {
+    let d = Dims {
+        state: 6,
+        z: 3,
+        action: 2,
+        skill: Config::default().diayn.skill_dim,
+    };
+    for method in [
+        Method::Sac,
+        Method::SacZ,
+        Method::Diayn,
+        Method::DiaynZ,
+        Method::EbeAc,
+        Method::EbeAcDiayn,
+    ] {
+        let mut cfg = Config::default();
+        cfg.algo.method = method;
+        cfg.network.actor_hidden = vec![32, 32];
+        cfg.network.critic_hidden = vec![32, 32];
+        let mut learners = [Backend::Fast, Backend::Reference].map(|backend| {
+            cfg.algo.backend = backend;
+            methods::build(&cfg, d, 11)
+        });
+        let mut rng = Rng::new(12);
+        for step in 0..20 {
+            let ts = batch(&mut rng);
+            let b = Batch::new(&ts, &d, 0.99);
+            let [fast, reference] = learners.each_mut().map(|l| l.update(&b));
+            for ((name, a), (_, r)) in fast.iter().zip(&reference) {
+                assert!(
+                    (a - r).abs() <= 1e-3 * r.abs().max(1.0),
+                    "{method:?} step {step} {name}: fast {a} vs reference {r}"
+                );
+            }
+        }
+        let [fast, reference] = learners.each_ref().map(|l| l.policies());
+        for (f, r) in fast.iter().zip(&reference) {
+            let err = f
+                .weights
+                .iter()
+                .zip(&r.weights)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            assert!(err < 1e-3, "{method:?}: policy weights apart by {err}");
+        }
+    }
 }

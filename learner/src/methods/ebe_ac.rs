@@ -19,8 +19,9 @@
 
 use super::diayn::Skills;
 use super::{agent_state, export, load_agent, temperature, Learner, PolicyWeights, Stats};
-use crate::agent::{Bonus, SacAgent, Sampled};
+use crate::agent::{Bonus, PolicyBonus, SacAgent, Sampled};
 use crate::batch::{input, Batch, Dims};
+use crate::nets::gaussian_log_density;
 use common::config::{Config, MiEstimator, Schedule, TemperatureSetting};
 use common::Rng;
 use std::collections::BTreeMap;
@@ -94,7 +95,7 @@ pub fn information(
         let mut log_n_s = 0.0f32;
         for i in k.clone() {
             let z = (s.u[i] - mean[i]) * (-log_std[i]).exp();
-            log_n_s += -0.5 * z * z - log_std[i] - HALF_LOG_2PI;
+            log_n_s += gaussian_log_density(z, log_std[i]);
         }
         let log_n_z = s.log_n[r];
         let (weight, value) = match estimator {
@@ -116,8 +117,36 @@ pub fn information(
     b
 }
 
-/// ln(2 pi) / 2.
-const HALF_LOG_2PI: f32 = 0.918_938_5;
+/// EBE-AC's information bonus i(s, a) as pi_z's [`PolicyBonus`]: pi_s at inputs `x_s`
+/// (of the same batch rows), weighted by beta.
+struct Information<'a> {
+    pi_s: &'a SacAgent,
+    estimator: MiEstimator,
+    eps: f64,
+    beta: f64,
+    x_s: &'a Tensor,
+}
+
+impl PolicyBonus for Information<'_> {
+    fn weight(&self) -> f64 {
+        self.beta
+    }
+
+    fn fast(&self, s: Sampled) -> Bonus {
+        information(self.pi_s, self.estimator, self.eps, self.x_s, s)
+    }
+
+    fn reference(&self, u: &Tensor, log_n: &Tensor) -> Tensor {
+        crate::reference::information(
+            &self.pi_s.policy,
+            self.estimator,
+            self.eps,
+            self.x_s,
+            u,
+            log_n,
+        )
+    }
+}
 
 impl Learner for EbeAc {
     fn update(&mut self, b: &Batch) -> Stats {
@@ -144,33 +173,29 @@ impl Learner for EbeAc {
         };
 
         // 1. SAC step of Q_s, pi_s, w_s.
-        let v2_s = self.pi_s.soft_target_value(&x_s2, |_| None);
+        let v2_s = self.pi_s.soft_target_value(&x_s2, None);
         let y_s = self.pi_s.td_target(&reward, &b.not_done, &v2_s);
         let (critic_loss, mean_q) = self.pi_s.update_critic(&x_s, &b.a, &y_s);
-        let (actor_loss, log_prob) = self.pi_s.update_policy(&x_s, |_| None);
+        let (actor_loss, log_prob, _) = self.pi_s.update_policy(&x_s, None);
         self.pi_s.temperature.update(log_prob);
 
         // 2. Q_z with the information bonus in its soft value:
         //    v_z(s') = min_j Qbar_z^j(s', z', a') + beta i(s', a') - w_z log pi_z(a'|s', z').
-        let (pi_s, estimator, eps, beta) = (&self.pi_s, self.estimator, self.eps_now, self.beta);
-        let v2_z = self.pi_z.soft_target_value(&x_z2, |next| {
-            let i = information(pi_s, estimator, eps, &x_s2, next);
-            Some(i.value.iter().map(|v| beta as f32 * v).collect())
-        });
+        let (next, now) = [&x_s2, &x_s]
+            .map(|x_s| Information {
+                pi_s: &self.pi_s,
+                estimator: self.estimator,
+                eps: self.eps_now,
+                beta: self.beta,
+                x_s,
+            })
+            .into();
+        let v2_z = self.pi_z.soft_target_value(&x_z2, Some(&next));
         let y_z = self.pi_z.td_target(&reward, &b.not_done, &v2_z);
         let (critic_z_loss, mean_q_z) = self.pi_z.update_critic(&x_z, &b.a, &y_z);
 
         // 3. pi_z maximizes Q_z + beta i - w_z log pi_z.
-        let mut mi = 0.0;
-        let (actor_z_loss, log_prob_z) = self.pi_z.update_policy(&x_z, |sample| {
-            let mut i = information(pi_s, estimator, eps, &x_s, sample);
-            mi = i.value.iter().map(|&v| v as f64).sum::<f64>() / i.value.len().max(1) as f64;
-            let beta = beta as f32;
-            for v in i.value.iter_mut().chain(&mut i.d_u).chain(&mut i.d_log_n) {
-                *v *= beta;
-            }
-            Some(i)
-        });
+        let (actor_z_loss, log_prob_z, mi) = self.pi_z.update_policy(&x_z, Some(&now));
 
         // 4. w_z.
         self.pi_z.temperature.update(log_prob_z);
@@ -333,10 +358,14 @@ mod tests {
             e.pi_s.policy.net.params.copy(),
             e.pi_z.policy.net.params.copy(),
         );
-        let pi_s = &e.pi_s;
-        e.pi_z.update_policy(&x_z, |s| {
-            Some(information(pi_s, MiEstimator::Mixture, 0.1, &x_s, s))
-        });
+        let bonus = Information {
+            pi_s: &e.pi_s,
+            estimator: MiEstimator::Mixture,
+            eps: 0.1,
+            beta: 1.0,
+            x_s: &x_s,
+        };
+        e.pi_z.update_policy(&x_z, Some(&bonus));
         assert!(
             e.pi_s.policy.net.params.equal(&before_s),
             "pi_s untouched by pi_z's bonus"
