@@ -9,6 +9,7 @@ pub mod cli;
 pub mod env;
 pub mod episode_data;
 pub mod expert;
+pub mod export;
 pub mod process;
 pub mod render;
 pub mod trained;

@@ -12,6 +12,19 @@ use std::path::Path;
 
 /// The run config beside `checkpoint` and an agent acting with its policies.
 pub fn load(checkpoint: &Path) -> anyhow::Result<(Config, Agent)> {
+    let (cfg, weights) = policies(checkpoint)?;
+    let spec = env::make(cfg.run.task, &cfg.env).spec().clone();
+    let mut agent = Agent::new(&cfg, &spec);
+    agent
+        .set_weights(0, weights)
+        .map_err(|e| BadInput(format!("{}: {e}", checkpoint.display())))
+        .context("the checkpoint does not fit its config.toml")?;
+    Ok((cfg, agent))
+}
+
+/// The run config beside `checkpoint` and its acting policies (deployed one first), their
+/// layouts from the config.
+pub fn policies(checkpoint: &Path) -> anyhow::Result<(Config, Vec<PolicyWeights>)> {
     let dir = checkpoint.parent().unwrap_or(Path::new("."));
     let cfg = Config::load(Some(&dir.join("config.toml")), &[])?;
     let bytes = std::fs::read(checkpoint)
@@ -45,10 +58,5 @@ pub fn load(checkpoint: &Path) -> anyhow::Result<(Config, Agent)> {
             .collect();
         weights.push(PolicyWeights { layout, weights: w });
     }
-    let mut agent = Agent::new(&cfg, &spec);
-    agent
-        .set_weights(0, weights)
-        .map_err(|e| BadInput(format!("{}: {e}", checkpoint.display())))
-        .context("the checkpoint does not fit its config.toml")?;
-    Ok((cfg, agent))
+    Ok((cfg, weights))
 }

@@ -91,6 +91,20 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Write a checkpoint's acting policies as a safetensors file that PyTorch loads
+    /// without this code (one tensor per layer, nn.Sequential names; see
+    /// examples/load_policy.py).
+    Export {
+        /// runs/<run-id>/checkpoint.safetensors (its config.toml is read beside it).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// The file to write (replaced whole, or left as it was).
+        #[arg(long)]
+        out: PathBuf,
+        /// Print one JSON object instead of a line.
+        #[arg(long)]
+        json: bool,
+    },
     /// Time gradient steps at batch 256 on one thread (Pick-and-Lift shapes).
     BenchUpdate {
         #[command(flatten)]
@@ -230,6 +244,23 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 "learner done"
             );
             print(&report, json)?;
+        }
+        Command::Export {
+            checkpoint,
+            out,
+            json,
+        } => {
+            let r = actor::export::export(&checkpoint, &out)?;
+            if json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!(
+                    "{}: {} ({} tensors)",
+                    r.out.display(),
+                    r.policies.join(", "),
+                    r.tensors
+                );
+            }
         }
         Command::Eval {
             checkpoint,

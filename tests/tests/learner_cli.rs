@@ -759,3 +759,89 @@ fn eval_csv_has_one_row_per_evaluation_and_eval_defaults_to_the_runs_episodes() 
     );
     std::fs::remove_dir_all(&runs).ok();
 }
+
+/// The full PyTorch venv of `deploy/bench-update.sh`, if it is installed here.
+fn full_torch_python() -> Option<std::path::PathBuf> {
+    let cache = std::env::var_os("EBE_CACHE")
+        .map(std::path::PathBuf::from)
+        .or_else(|| {
+            std::env::var_os("HOME").map(|h| std::path::Path::new(&h).join(".cache/ebe-ac"))
+        })?;
+    let venv = cache.join("torch-full-2.13.0");
+    venv.join(".complete")
+        .exists()
+        .then(|| venv.join("bin/python"))
+}
+
+#[test]
+fn an_exported_policy_is_rebuilt_in_pytorch_from_the_file_alone() {
+    // EBE-AC with observation normalization: two policies, each with its normalizer.
+    let runs = runs_dir("export");
+    let out = train_with(
+        &runs,
+        "e1",
+        "configs/pendulum/ebe_ac.toml",
+        &["--set", "algo.normalize_observations=true"],
+    );
+    assert!(out.status.success(), "{}", texts(&out).1);
+    let checkpoint = runs.join("e1/checkpoint.safetensors");
+    let file = runs.join("policies.safetensors");
+    let mut c = bin("learner");
+    c.args(["export", "--json", "--checkpoint"])
+        .arg(&checkpoint)
+        .arg("--out")
+        .arg(&file);
+    let out = run(c, LIMIT);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    // The header: Sequential names per policy, and what a loader needs to know.
+    let bytes = std::fs::read(&file).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    let meta = &header["__metadata__"];
+    assert_eq!(meta["policies"], "pi_s,pi_z", "{meta}");
+    assert_eq!(meta["method"], "ebe_ac");
+    assert_eq!(meta["pi_z.input"], "observation,z");
+    assert_eq!(meta["pi_s.normalized"], "true");
+    for name in [
+        "pi_s.obs_mean",
+        "pi_s.obs_inv_std",
+        "pi_s.0.weight",
+        "pi_s.0.bias",
+        "pi_z.4.weight",
+        "pi_z.check.inputs",
+        "pi_z.check.mean_actions",
+    ] {
+        assert!(header.get(name).is_some(), "{name} in {header}");
+    }
+    // PyTorch, from the file alone, acts as the pure-Rust policy did.
+    match full_torch_python() {
+        Some(python) => {
+            let mut c = std::process::Command::new(python);
+            c.arg(tests::workspace_root().join("examples/load_policy.py"))
+                .arg(&file);
+            let out = run(c, LIMIT);
+            let (stdout, stderr) = texts(&out);
+            assert!(out.status.success(), "{stderr}");
+            let r: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+            assert!(r["max_abs_diff"].as_f64().unwrap() <= 1e-5, "{r}");
+        }
+        None => eprintln!(
+            "no full torch venv (deploy/bench-update.sh installs it): load_policy.py not run"
+        ),
+    }
+    // Bad input: exit 2, nothing written.
+    for (checkpoint, out) in [
+        (runs.join("missing.safetensors"), runs.join("a.safetensors")),
+        (checkpoint.clone(), runs.join("no-such-dir/b.safetensors")),
+    ] {
+        let mut c = bin("learner");
+        c.args(["export", "--checkpoint"])
+            .arg(&checkpoint)
+            .arg("--out")
+            .arg(&out);
+        let result = run(c, LIMIT);
+        assert_eq!(result.status.code(), Some(2), "{}", texts(&result).1);
+        assert!(!out.exists());
+    }
+    std::fs::remove_dir_all(&runs).ok();
+}
