@@ -100,9 +100,16 @@ fn plan(a: &SweepArgs) -> anyhow::Result<Vec<Job>> {
                 ))
             })?;
             let dir = a.out.join(name);
-            let state = match std::fs::read_to_string(dir.join("config.toml")) {
-                Err(_) => State::New,
-                Ok(text) if text != resolved.to_toml() => {
+            // The run's recorded config, read as any config (keys added since it was
+            // written take their defaults), against this job's.
+            let recorded = dir.join("config.toml");
+            let state = match recorded
+                .exists()
+                .then(|| Config::load(Some(&recorded), &[]))
+            {
+                None => State::New,
+                Some(Err(e)) => return Err(e.into()),
+                Some(Ok(was)) if was != resolved => {
                     return Err(BadInput(format!(
                         "{}: this run was made from another config than {} with these --set values: remove it or choose another --out",
                         dir.display(),
@@ -111,10 +118,10 @@ fn plan(a: &SweepArgs) -> anyhow::Result<Vec<Job>> {
                     .into())
                 }
                 // A stopped run writes its report too: finished means all its env steps.
-                Ok(_) if env_steps_done(&dir) >= resolved.train.total_env_steps => State::Done,
-                Ok(_) if dir.join("checkpoints").join("latest").exists() => State::Resume,
+                Some(Ok(_)) if env_steps_done(&dir) >= resolved.train.total_env_steps => State::Done,
+                Some(Ok(_)) if dir.join("checkpoints").join("latest").exists() => State::Resume,
                 // Stopped before its first checkpoint: nothing to go on from.
-                Ok(_) => State::New,
+                Some(Ok(_)) => State::New,
             };
             jobs.push(Job {
                 label: label.clone(),
