@@ -497,6 +497,9 @@ pub struct TrainConfig {
     /// `max_skipped_blocks` in a row).
     pub on_non_finite: NonFinite,
     pub max_skipped_blocks: u32,
+    /// TensorBoard scalars under `<run>/tb/` (episodes, update blocks, evaluations,
+    /// speed): `tensorboard --logdir runs`.
+    pub tensorboard: bool,
 }
 
 /// What the learner does about a non-finite loss or weight (nothing non-finite is ever
@@ -520,6 +523,7 @@ impl Default for TrainConfig {
             keep_checkpoints: 2,
             on_non_finite: NonFinite::Stop,
             max_skipped_blocks: 10,
+            tensorboard: true,
         }
     }
 }

@@ -23,6 +23,7 @@ pub mod results;
 pub mod run_dir;
 pub mod runtime;
 pub mod sweep;
+pub mod tensorboard;
 pub mod torch_check;
 pub mod train_local;
 pub mod trainer;

@@ -243,6 +243,7 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
                     },
                 )?;
                 c.owed_steps = ratio.owed;
+                trainer.scalar("runtime/policy_lag", lag as f64)?;
                 if trainer.done() {
                     break;
                 }

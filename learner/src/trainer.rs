@@ -11,6 +11,7 @@ use crate::evaluation::{evaluate, load_learner, non_finite_policy, EvalReport};
 use crate::methods::{self, Learner};
 use crate::metrics::{Csv, CsvPrefix, Means};
 use crate::run_dir::record_config;
+use crate::tensorboard::EventWriter;
 use actor::acting::EpisodeSummary;
 use actor::env;
 use anyhow::Context;
@@ -85,7 +86,7 @@ pub struct Trainer {
     run_dir: PathBuf,
     learner: Box<dyn Learner>,
     dims: Dims,
-    term_count: usize,
+    term_names: &'static [&'static str],
     /// episodes.csv has the UR3 diagnostics columns.
     diagnostics: bool,
     counters: Counters,
@@ -110,6 +111,8 @@ pub struct Trainer {
     skips_in_a_row: u32,
     /// Expert demonstrations that a share of every batch comes from.
     demos: Option<Demos>,
+    /// TensorBoard scalars (`train.tensorboard`).
+    tb: Option<EventWriter>,
 }
 
 /// A run's latest full checkpoint, read and checked ([`Trainer::read_checkpoint`]).
@@ -311,7 +314,7 @@ impl Trainer {
             run_dir: run_dir.to_path_buf(),
             learner,
             dims: dims(cfg, spec),
-            term_count: spec.term_names.len(),
+            term_names: spec.term_names,
             diagnostics: has_diagnostics(spec),
             counters: Counters::default(),
             means: Means::default(),
@@ -326,6 +329,12 @@ impl Trainer {
             skipped_blocks: 0,
             skips_in_a_row: 0,
             demos: Demos::new(cfg)?,
+            tb: cfg
+                .train
+                .tensorboard
+                .then(|| EventWriter::create(&run_dir.join("tb")))
+                .transpose()
+                .with_context(|| format!("{}: TensorBoard events", run_dir.join("tb").display()))?,
         })
     }
 
@@ -370,6 +379,9 @@ impl Trainer {
         if let Some(u) = self.updates_csv.as_mut() {
             u.flush()?;
         }
+        if let Some(tb) = self.tb.as_mut() {
+            tb.flush()?;
+        }
         checkpoint::save(
             &dir.join("learner.safetensors"),
             self.learner.as_ref(),
@@ -404,6 +416,15 @@ impl Trainer {
         self.last_checkpoint = self.counters.episodes;
         tracing::info!(episodes = self.counters.episodes, dir = %dir.display(), "checkpoint");
         Ok(dir)
+    }
+
+    /// A runtime's own scalar (e.g. the distributed learner's policy lag) in TensorBoard,
+    /// at the current env step.
+    pub fn scalar(&mut self, tag: &str, value: f64) -> anyhow::Result<()> {
+        if let Some(tb) = self.tb.as_mut() {
+            tb.scalar(tag, self.counters.env_steps, value)?;
+        }
+        Ok(())
     }
 
     pub fn counters(&self) -> Counters {
@@ -511,7 +532,13 @@ impl Trainer {
                         c.learner_steps.to_string(),
                         c.weight_version.to_string(),
                     ];
-                    row.extend(self.means.take().into_iter().map(fmt));
+                    let means = self.means.take();
+                    row.extend(means.iter().map(|&v| fmt(v)));
+                    if let Some(tb) = self.tb.as_mut() {
+                        for (name, &v) in self.means.names().iter().zip(&means) {
+                            tb.scalar(&format!("train/{name}"), c.learner_steps, v)?;
+                        }
+                    }
                     if let Some(u) = self.updates_csv.as_mut() {
                         u.row(&row)?;
                     }
@@ -544,7 +571,7 @@ impl Trainer {
     /// periodic evaluation and log line.
     fn record_episode(&mut self, actor: u32, ep: &EpisodeSummary) -> anyhow::Result<()> {
         let c = self.counters;
-        let terms = &ep.terms[..self.term_count];
+        let terms = &ep.terms[..self.term_names.len()];
         let mut row = vec![
             actor.to_string(),
             c.episodes.to_string(),
@@ -568,6 +595,20 @@ impl Trainer {
             row.extend([fmt(ep.closest), fmt(ep.best_fingers)]);
         }
         self.episodes_csv.row(&row)?;
+        if let Some(tb) = self.tb.as_mut() {
+            let step = c.env_steps;
+            tb.scalar("episode/return", step, ep.reward)?;
+            tb.scalar("episode/paper_return", step, terms.iter().sum())?;
+            for (name, &t) in self.term_names.iter().zip(terms) {
+                tb.scalar(&format!("episode/{name}"), step, t)?;
+            }
+            tb.scalar("episode/success", step, ep.success as u8 as f64)?;
+            tb.scalar("episode/failure", step, ep.failure as u8 as f64)?;
+            tb.scalar("episode/length", step, ep.length as f64)?;
+            if self.diagnostics {
+                tb.scalar("episode/closest_distance", step, ep.closest)?;
+            }
+        }
         self.recent.push_back((ep.reward, ep.success));
         if self.recent.len() > 20 {
             self.recent.pop_front();
@@ -590,6 +631,24 @@ impl Trainer {
         if c.episodes.is_multiple_of(50) {
             self.episodes_csv.flush()?;
             let (ret, success) = self.recent_means();
+            if let Some(tb) = self.tb.as_mut() {
+                let s = self.start.elapsed().as_secs_f64().max(1e-9);
+                let done = |now: u64, then: u64| (now - then) as f64 / s;
+                let speed = [
+                    (
+                        "speed/env_steps_per_s",
+                        done(c.env_steps, self.started.env_steps),
+                    ),
+                    (
+                        "speed/learner_steps_per_s",
+                        done(c.learner_steps, self.started.learner_steps),
+                    ),
+                ];
+                for (tag, v) in speed {
+                    tb.scalar(tag, c.env_steps, v)?;
+                }
+                tb.flush()?;
+            }
             tracing::info!(
                 episode = c.episodes,
                 env_steps = c.env_steps,
@@ -640,6 +699,11 @@ impl Trainer {
         let cfg = &self.cfg;
         let e = evaluate(cfg, self.policies(), cfg.train.eval_episodes, cfg.run.seed)?;
         let c = self.counters;
+        if let Some(tb) = self.tb.as_mut() {
+            tb.scalar("eval/success_rate", c.env_steps, e.success_rate)?;
+            tb.scalar("eval/mean_return", c.env_steps, e.mean_return)?;
+            tb.scalar("eval/mean_length", c.env_steps, e.mean_length)?;
+        }
         self.eval_csv.row(&[
             c.episodes.to_string(),
             c.env_steps.to_string(),
@@ -669,6 +733,9 @@ impl Trainer {
             self.evaluate()?
         };
         self.eval_csv.flush()?;
+        if let Some(tb) = self.tb.as_mut() {
+            tb.flush()?;
+        }
         self.write_progress(true)?;
         checkpoint::save(
             &self.run_dir.join("checkpoint.safetensors"),

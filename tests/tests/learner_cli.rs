@@ -845,3 +845,145 @@ fn an_exported_policy_is_rebuilt_in_pytorch_from_the_file_alone() {
     }
     std::fs::remove_dir_all(&runs).ok();
 }
+
+/// The scalars of TensorFlow event files, read from the bytes: every record's two masked
+/// CRC-32C checked, each `Event`'s step and its summary values decoded.
+fn read_events(file: &std::path::Path) -> Vec<(String, u64, f32)> {
+    fn crc32c(data: &[u8]) -> u32 {
+        // Bit by bit (no table): an independent check of the writer's.
+        let mut c = !0u32;
+        for &b in data {
+            c ^= b as u32;
+            for _ in 0..8 {
+                c = if c & 1 == 1 {
+                    (c >> 1) ^ 0x82f6_3b78
+                } else {
+                    c >> 1
+                };
+            }
+        }
+        !c
+    }
+    let masked = |d: &[u8]| ((crc32c(d) >> 15) | (crc32c(d) << 17)).wrapping_add(0xa282_ead8);
+    fn varint(b: &[u8], i: &mut usize) -> u64 {
+        let (mut v, mut shift) = (0u64, 0);
+        loop {
+            let byte = b[*i];
+            *i += 1;
+            v |= ((byte & 0x7f) as u64) << shift;
+            if byte < 0x80 {
+                return v;
+            }
+            shift += 7;
+        }
+    }
+    /// (field, wire type, payload bytes or the varint) of each field of a message.
+    fn fields(b: &[u8]) -> Vec<(u64, u64, Vec<u8>, u64)> {
+        let (mut i, mut out) = (0, Vec::new());
+        while i < b.len() {
+            let key = varint(b, &mut i);
+            let (field, wire) = (key >> 3, key & 7);
+            match wire {
+                0 => {
+                    let v = varint(b, &mut i);
+                    out.push((field, wire, Vec::new(), v));
+                }
+                1 => {
+                    out.push((field, wire, b[i..i + 8].to_vec(), 0));
+                    i += 8;
+                }
+                2 => {
+                    let n = varint(b, &mut i) as usize;
+                    out.push((field, wire, b[i..i + n].to_vec(), 0));
+                    i += n;
+                }
+                5 => {
+                    out.push((field, wire, b[i..i + 4].to_vec(), 0));
+                    i += 4;
+                }
+                w => panic!("wire type {w}"),
+            }
+        }
+        out
+    }
+    let bytes = std::fs::read(file).unwrap();
+    let (mut i, mut out) = (0, Vec::new());
+    while i < bytes.len() {
+        let len = &bytes[i..i + 8];
+        assert_eq!(
+            u32::from_le_bytes(bytes[i + 8..i + 12].try_into().unwrap()),
+            masked(len)
+        );
+        let n = u64::from_le_bytes(len.try_into().unwrap()) as usize;
+        let data = &bytes[i + 12..i + 12 + n];
+        let crc = u32::from_le_bytes(bytes[i + 12 + n..i + 16 + n].try_into().unwrap());
+        assert_eq!(crc, masked(data), "record at byte {i}");
+        i += 16 + n;
+        let event = fields(data);
+        let step = event.iter().find(|f| f.0 == 2).map_or(0, |f| f.3);
+        for summary in event.iter().filter(|f| f.0 == 5) {
+            for value in fields(&summary.2).iter().filter(|f| f.0 == 1) {
+                let v = fields(&value.2);
+                let tag =
+                    String::from_utf8(v.iter().find(|f| f.0 == 1).unwrap().2.clone()).unwrap();
+                let x = f32::from_le_bytes(
+                    v.iter().find(|f| f.0 == 2).unwrap().2[..4]
+                        .try_into()
+                        .unwrap(),
+                );
+                out.push((tag, step, x));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn training_writes_tensorboard_scalars_that_read_back() {
+    let runs = runs_dir("tb");
+    let out = train_with(&runs, "t1", "configs/pendulum/ebe_ac.toml", &[]);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    let dir = runs.join("t1/tb");
+    let files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(files.len(), 1, "{files:?}");
+    assert!(files[0]
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .starts_with("events.out.tfevents."));
+    let scalars = read_events(&files[0]);
+    let episodes: Vec<_> = scalars.iter().filter(|s| s.0 == "episode/return").collect();
+    assert_eq!(episodes.len(), 3, "one per episode of the 600 env steps");
+    assert_eq!(episodes.last().unwrap().1, 600, "at the env step");
+    for tag in [
+        "train/critic_loss",
+        "train/mi",
+        "train/temperature_z",
+        "eval/success_rate",
+        "episode/success",
+    ] {
+        assert!(scalars.iter().any(|s| s.0 == tag), "{tag}");
+    }
+    assert!(scalars.iter().all(|s| s.2.is_finite()));
+    // The episode returns are the ones in episodes.csv.
+    let csv = std::fs::read_to_string(runs.join("t1/episodes.csv")).unwrap();
+    let col = csv
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|c| c == "return")
+        .unwrap();
+    for (row, e) in csv.lines().skip(1).zip(&episodes) {
+        let want: f32 = row.split(',').nth(col).unwrap().parse().unwrap();
+        assert!(
+            (want - e.2).abs() <= 1e-3 * want.abs().max(1.0),
+            "{want} vs {}",
+            e.2
+        );
+    }
+    std::fs::remove_dir_all(&runs).ok();
+}
