@@ -1,12 +1,7 @@
-//! Links the learner's binaries with an rpath to libtorch, so that they run without
-//! LD_LIBRARY_PATH (libtorch lives in a Python venv, see deploy/bootstrap.sh), and
-//! records that directory for `learner info`.
+//! Links this crate's binaries and tests with an rpath to libtorch (`build/libtorch_rpath.rs`).
+
+include!("../build/libtorch_rpath.rs");
 
 fn main() {
-    if let Ok(dir) = std::env::var("DEP_TCH_LIBTORCH_LIB") {
-        // The real directory, not the project's .libtorch link, so a moved checkout still runs.
-        let dir = std::fs::canonicalize(&dir).map_or(dir, |p| p.display().to_string());
-        println!("cargo:rustc-link-arg=-Wl,-rpath,{dir}");
-        println!("cargo:rustc-env=LIBTORCH_LIB_DIR={dir}");
-    }
+    rpath_to_libtorch();
 }

@@ -243,7 +243,7 @@ pub struct AlgoConfig {
     /// weights (R: false).
     pub normalize_observations: bool,
     /// The passes the losses are differentiated with: `fast` (hand-written) or
-    /// `reference` (the readable autograd losses of `learner::reference`; slower, the same
+    /// `reference` (the readable autograd losses of `learning::reference`; slower, the same
     /// updates up to float rounding).
     pub backend: Backend,
 }

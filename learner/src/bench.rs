@@ -1,10 +1,10 @@
 //! `learner bench-update`: gradient steps per second at batch 256 on one thread, with the
 //! shapes of Pick-and-Lift (state 55, z 5, action 7) and random batches.
 
-use crate::batch::{Batch, Dims};
-use crate::methods;
 use common::transition::{MAX_STATE, MAX_Z};
 use common::{Config, Rng, Transition};
+use learning::batch::{Batch, Dims};
+use learning::methods;
 use std::time::Instant;
 
 /// What `learner bench-update --json` prints.

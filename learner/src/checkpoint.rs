@@ -1,8 +1,8 @@
 //! Checkpoints: every tensor of the learner's state plus the run's counters, in one
 //! safetensors file, next to the run's resolved config.
 
-use crate::methods::Learner;
 use anyhow::Context;
+use learning::methods::Learner;
 use std::collections::BTreeMap;
 use std::path::Path;
 use tch::Tensor;

@@ -3,13 +3,13 @@
 //! saved checkpoint (`learner eval`).
 
 use crate::checkpoint::{self, Counters};
-use crate::methods::{self, Learner};
 use crate::trainer::dims;
 use actor::acting::{run_episode, Agent};
 use actor::env;
 use common::policy::PolicyWeights;
 use common::transition::EpisodeId;
 use common::{checkpoints, seeds, Config};
+use learning::methods::{self, Learner};
 use std::path::{Path, PathBuf};
 
 /// How the deployed policy did over evaluation episodes (on the task's own rules; the

@@ -4,11 +4,9 @@
 //! in-process env and replay buffer, the distributed learner (`runtime`) from the IPC
 //! services. Runtime code only: no loss math here.
 
-use crate::batch::{Batch, Dims};
 use crate::checkpoint::{self, Counters};
 use crate::demos::Demos;
 use crate::evaluation::{evaluate, load_learner, non_finite_policy, EvalReport};
-use crate::methods::{self, Learner};
 use crate::metrics::{Csv, CsvPrefix, Means};
 use crate::run_dir::record_config;
 use crate::tensorboard::EventWriter;
@@ -20,6 +18,8 @@ use common::config::{Method, NonFinite};
 use common::cut::Cut;
 use common::policy::PolicyWeights;
 use common::{checkpoints, seeds, Config, Transition};
+use learning::batch::{Batch, Dims};
+use learning::methods::{self, Learner};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 

@@ -2,11 +2,11 @@
 
 use common::config::{AlgoConfig, Config, NetworkConfig};
 use common::{Rng, Transition};
-use learner::agent::SacAgent;
-use learner::batch::{Batch, Dims};
-use learner::methods::diayn::Skills;
-use learner::nets::{gaussian_log_prob, tanh_log_det, GaussianPolicy};
-use learner::optim::Temperature;
+use learning::agent::SacAgent;
+use learning::batch::{Batch, Dims};
+use learning::methods::diayn::Skills;
+use learning::nets::{gaussian_log_prob, tanh_log_det, GaussianPolicy};
+use learning::optim::Temperature;
 use tch::{Kind, Tensor};
 
 fn values(t: &Tensor) -> Vec<f64> {

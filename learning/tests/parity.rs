@@ -4,9 +4,9 @@
 use common::config::{Config, Method};
 use common::policy::{Inputs, Policy};
 use common::Rng;
-use learner::batch::Dims;
-use learner::methods;
-use learner::nets::GaussianPolicy;
+use learning::batch::Dims;
+use learning::methods;
+use learning::nets::GaussianPolicy;
 use tch::Tensor;
 
 const METHODS: [Method; 6] = [
@@ -86,7 +86,7 @@ fn normalized_policies_agree_with_the_learner_on_raw_inputs() {
                 t
             })
             .collect();
-        learner.update(&learner::batch::Batch::new(&batch, &dims, 0.99));
+        learner.update(&learning::batch::Batch::new(&batch, &dims, 0.99));
         let batch_mean = batch.iter().map(|t| t.state[3] as f64).sum::<f64>() / 64.0;
         for (p, inputs) in learner.policies().into_iter().zip(Inputs::of(method)) {
             assert!(p.layout.normalized);

@@ -1,14 +1,14 @@
 //! The fast hand-written passes held to the readable autograd losses of
-//! `learner::reference`: the same losses and gradients piece by piece (an agent of each
+//! `learning::reference`: the same losses and gradients piece by piece (an agent of each
 //! backend from the same seed draws the same noise), and whole updates of every method
 //! that stay together over many steps.
 
 use common::config::{AlgoConfig, Backend, Config, Method, MiEstimator, NetworkConfig};
 use common::{Rng, Transition};
-use learner::agent::{Bonus, PolicyBonus, SacAgent, Sampled};
-use learner::batch::{Batch, Dims};
-use learner::methods::{self, ebe_ac::information};
-use learner::optim::Temperature;
+use learning::agent::{Bonus, PolicyBonus, SacAgent, Sampled};
+use learning::batch::{Batch, Dims};
+use learning::methods::{self, ebe_ac::information};
+use learning::optim::Temperature;
 use tch::Tensor;
 
 fn randn(rng: &mut Rng, rows: i64, cols: i64, scale: f64) -> Tensor {
@@ -55,7 +55,7 @@ impl PolicyBonus for Info<'_> {
         information(self.pi_s, self.estimator, 0.1, self.x_s, s)
     }
     fn reference(&self, u: &Tensor, log_n: &Tensor) -> Tensor {
-        learner::reference::information(&self.pi_s.policy, self.estimator, 0.1, self.x_s, u, log_n)
+        learning::reference::information(&self.pi_s.policy, self.estimator, 0.1, self.x_s, u, log_n)
     }
 }
 
