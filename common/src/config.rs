@@ -540,6 +540,18 @@ pub enum Mode {
     Async,
 }
 
+/// A bad config value: its key and what was expected.
+type Invalid = (&'static str, String);
+
+/// `Ok` if `ok`, else `key` with "expected `want`".
+fn check(ok: bool, key: &'static str, want: &str) -> Result<(), Invalid> {
+    if ok {
+        Ok(())
+    } else {
+        Err((key, format!("expected {want}")))
+    }
+}
+
 /// Most episodes an actor may run ahead of the learner (`runtime.max_backlog`).
 pub const MAX_BACKLOG: u32 = 256;
 
@@ -670,15 +682,19 @@ impl Config {
     }
 
     /// Range checks that types alone cannot express: `(key, expected)` on failure.
-    fn validate(&self) -> Result<(), (&'static str, String)> {
+    /// Every value in range, section by section (the first bad key is reported).
+    fn validate(&self) -> Result<(), Invalid> {
+        self.validate_env()?;
+        self.validate_algo()?;
+        self.validate_networks_and_ebe()?;
+        self.validate_replay_and_curriculum()?;
+        self.validate_diayn_and_train()?;
+        self.validate_runtime()
+    }
+
+    /// The values of the env: episode length, physics, reward shaping.
+    fn validate_env(&self) -> Result<(), Invalid> {
         let e = &self.env;
-        let check = |ok: bool, key: &'static str, want: &str| {
-            if ok {
-                Ok(())
-            } else {
-                Err((key, format!("expected {want}")))
-            }
-        };
         check(e.max_steps >= 1, "env.max_steps", "an integer >= 1")?;
         check(
             e.control_dt > 0.0 && e.control_dt.is_finite(),
@@ -720,6 +736,11 @@ impl Config {
             "env.action_scale",
             "a fraction of the joint speed limits in (0, 1]",
         )?;
+        Ok(())
+    }
+
+    /// The values of the SAC core and its replay sizes.
+    fn validate_algo(&self) -> Result<(), Invalid> {
         let a = &self.algo;
         check(
             (0.0..1.0).contains(&a.gamma),
@@ -775,6 +796,11 @@ impl Config {
             "algo.init_log_temperature",
             "a finite number",
         )?;
+        Ok(())
+    }
+
+    /// The values of the networks and EBE-AC.
+    fn validate_networks_and_ebe(&self) -> Result<(), Invalid> {
         let n = &self.network;
         let widths = |v: &Vec<usize>| !v.is_empty() && v.iter().all(|&w| (1..=4096).contains(&w));
         check(
@@ -810,6 +836,11 @@ impl Config {
                 "\"auto\" or a number >= 0",
             )?;
         }
+        Ok(())
+    }
+
+    /// The values of demonstrations, relabelling and expert starts.
+    fn validate_replay_and_curriculum(&self) -> Result<(), Invalid> {
         let r = &self.replay;
         check(
             (0.0..1.0).contains(&r.demo_share),
@@ -847,6 +878,11 @@ impl Config {
             "curriculum.expert_start_max_steps",
             "an integer >= 1",
         )?;
+        Ok(())
+    }
+
+    /// The values of DIAYN and the training run.
+    fn validate_diayn_and_train(&self) -> Result<(), Invalid> {
         let d = &self.diayn;
         check(
             (1..=crate::transition::SKILL_DIM).contains(&d.skill_dim),
@@ -888,6 +924,11 @@ impl Config {
             "train.max_skipped_blocks",
             "an integer >= 1",
         )?;
+        Ok(())
+    }
+
+    /// The values of the distributed runtime.
+    fn validate_runtime(&self) -> Result<(), Invalid> {
         let r = &self.runtime;
         let max_actors = crate::cut::MAX_ACTORS as u32;
         check(
