@@ -73,8 +73,122 @@ fn weights_message(policies: &[PolicyWeights], header: &mut WeightsHeader) -> Ve
 /// `resume`, goes on from the run's latest full checkpoint.
 pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCounters)> {
     let start = Instant::now();
+    let (mut trainer, mut accounted, mut c) = begin(cfg, resume)?;
+    let max_len: usize = trainer.policies().iter().map(|p| p.weights.len()).sum();
+    let ports = Ports::open(cfg, max_len)?;
+    let mut header = WeightsHeader::default();
+    ports.publish(&trainer, &accounted, &mut header)?;
+    ipc::publish_copy(
+        &ports.control,
+        ControlMsg::Start,
+        0,
+        Duration::ZERO,
+        &|| false,
+    )?;
+
+    let mut pending: Vec<EpisodeMsg> = Vec::new();
+    let mut arrivals = Arrivals::new(cfg.runtime.actors as usize, &accounted, ports.timeout);
+    let mut ratio = Ratio::of(cfg, c.owed_steps);
+    let mut stalled = None;
+    let result = (|| -> anyhow::Result<()> {
+        while !trainer.done() {
+            if ports.bus.terminated() {
+                tracing::info!("learner: interrupted, saving the run as it stands");
+                break;
+            }
+            while let Some(s) = ports
+                .episodes
+                .receive()
+                .map_err(|e| anyhow::anyhow!("receive episodes: {e:?}"))?
+            {
+                let msg = *s.payload();
+                c.restarts += arrivals.heard(&msg)?;
+                pending.push(msg);
+            }
+            if pending.is_empty() {
+                // A (re)started actor gets the newest weights and the start command from
+                // the services' history once the publishers see it.
+                let _ = ports.weights.update_connections();
+                let _ = ports.control.update_connections();
+                if let Some(who) = arrivals.silence.check() {
+                    // Nothing to train on and no actor talks: save, then stop naming them.
+                    tracing::error!("learner: {who}: saving the run and stopping");
+                    stalled = Some(who);
+                    break;
+                }
+                ipc::wait(&ports.listener, Duration::from_millis(100));
+                continue;
+            }
+            // Across actors in the order they were sent (one drain may return one
+            // publisher's whole queue first). Sync: one episode end, then new weights;
+            // async: every pending one, then new weights once.
+            pending.sort_by_key(|m| (m.sent_ns, m.actor));
+            let take = match cfg.runtime.mode {
+                Mode::Sync => 1,
+                Mode::Async => pending.len(),
+            };
+            for _ in 0..take {
+                let msg = pending.remove(0);
+                train_on(
+                    cfg,
+                    &ports,
+                    &mut trainer,
+                    &mut accounted,
+                    &mut c,
+                    &mut ratio,
+                    &msg,
+                )?;
+                if trainer.done() {
+                    break;
+                }
+            }
+            // Checkpoint before the new weights go out: in lockstep no actor has started
+            // an episode past the checkpoint yet.
+            if trainer.checkpoint_due() {
+                ports.save_full(&mut trainer, &accounted, &mut c, start)?;
+            }
+            ports.publish(&trainer, &accounted, &mut header)?;
+        }
+        // The end of the run, an interruption or silent actors: save it as it stands.
+        if trainer.checkpoint_pending() {
+            ports.save_full(&mut trainer, &accounted, &mut c, start)?;
+        }
+        Ok(())
+    })();
+    // Episode ends past the budget (or an interruption): played and in replay, not
+    // trained on; counted, so what the actors made adds up.
+    while let Ok(Some(s)) = ports.episodes.receive() {
+        pending.push(*s.payload());
+    }
+    c.unaccounted_episodes += pending.len() as u64;
+    c.unaccounted_env_steps += pending.iter().map(|m| m.length as u64).sum::<u64>();
+    let result = result.and_then(|()| match stalled {
+        Some(who) => Err(anyhow::anyhow!(
+            "learner: {who} (stopped or stalled?): the run is saved as it stood; go on with --resume"
+        )),
+        None => Ok(()),
+    });
+    // Whatever happened, tell every process the run is over.
+    ports.shutdown();
+    result?;
+
+    let t = trainer.counters();
+    c.episodes = t.episodes;
+    c.env_steps = t.env_steps;
+    c.learner_steps = t.learner_steps;
+    c.weight_version = t.weight_version;
+    c.gradient_steps_per_episode = t.learner_steps as f64 / t.episodes.max(1) as f64;
+    c.mean_policy_lag = c.policy_lag_sum as f64 / t.episodes.max(1) as f64;
+    let report = trainer.finish()?;
+    c.wall_seconds = start.elapsed().as_secs_f64();
+    Ok((report, c))
+}
+
+/// The trainer, the accounted episodes and the counters a run starts from: new, or its
+/// latest full checkpoint's.
+fn begin(cfg: &Config, resume: bool) -> anyhow::Result<(Trainer, Cut, LearnerCounters)> {
     let mut c = LearnerCounters::default();
-    let (mut trainer, mut accounted) = if resume {
+    let (trainer, accounted) = if resume {
         let run_dir = cfg.run_dir();
         let checkpoint = Trainer::read_checkpoint(cfg, &run_dir)?;
         let (dir, state) = (checkpoint.dir.clone(), checkpoint.state.clone());
@@ -93,58 +207,141 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
         )
     };
     c.per_actor_episodes.resize(cfg.runtime.actors as usize, 0);
-    ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
-    let bus = Bus::open(&cfg.runtime.run_id, "learner")?;
-    let episodes = bus.episodes_subscriber()?;
-    let client = bus.sample_client()?;
-    let snapshots = bus.snapshot_client()?;
-    let control = bus.control_publisher()?;
-    let listener = bus.listener(Role::Learner)?;
-    let wake_actors = bus.notifier(Role::Actors)?;
-    let wake_replay = bus.notifier(Role::Replay)?;
-    let timeout = Duration::from_secs_f64(cfg.runtime.peer_timeout);
+    Ok((trainer, accounted, c))
+}
 
-    let max_len: usize = trainer.policies().iter().map(|p| p.weights.len()).sum();
-    let weights = bus.weights_publisher(max_len)?;
-    let mut header = WeightsHeader::default();
-    let publish =
-        |trainer: &Trainer, accounted: &Cut, header: &mut WeightsHeader| -> anyhow::Result<()> {
-            let t = trainer.counters();
-            header.version = t.weight_version;
-            header.learner_steps = t.learner_steps;
-            header.env_steps = t.env_steps;
-            header.episodes = t.episodes;
-            header.accounted = *accounted;
-            let payload = weights_message(&trainer.policies(), header);
-            let sample = weights
-                .loan_slice_uninit(payload.len())
-                .map_err(|e| anyhow::anyhow!("loan weights: {e:?}"))?;
-            let mut sample = sample.write_from_slice(&payload);
-            *sample.user_header_mut() = *header;
-            sample
-                .send()
-                .map_err(|e| anyhow::anyhow!("send weights: {e:?}"))?;
-            let _ = wake_actors.notify();
+/// Accounts the episode end `msg` (in send order) and trains on it: its gradient steps
+/// on batches from replay, the counters, the policy lag.
+fn train_on(
+    cfg: &Config,
+    ports: &Ports,
+    trainer: &mut Trainer,
+    accounted: &mut Cut,
+    c: &mut LearnerCounters,
+    ratio: &mut Ratio,
+    msg: &EpisodeMsg,
+) -> anyhow::Result<()> {
+    accounted.add(EpisodeId {
+        actor: msg.actor,
+        generation: msg.generation as u8,
+        episode: msg.episode,
+    });
+    c.per_actor_episodes[msg.actor as usize] += 1;
+    let lag = trainer.counters().weight_version - msg.weight_version;
+    c.policy_lag_sum += lag;
+    c.max_policy_lag = c.max_policy_lag.max(lag);
+    let steps = ratio.steps(msg.length);
+    let mut sampler = Sampler {
+        bus: &ports.bus,
+        client: &ports.client,
+        listener: &ports.listener,
+        wake_replay: &ports.wake_replay,
+        batch: trainer.replay_batch_size(),
+        timeout: ports.timeout,
+        after: *accounted,
+        remaining: steps,
+        pending: None,
+    };
+    let replay_len =
+        (trainer.counters().env_steps as usize + msg.length as usize).min(cfg.replay.capacity);
+    let sampled = &mut c.sampled;
+    trainer.episode_end(
+        msg.actor,
+        &EpisodeSummary::from(msg),
+        replay_len,
+        steps,
+        |batch| {
+            sampler.next(batch)?;
+            *sampled += batch.len() as u64;
             Ok(())
-        };
-    // A full checkpoint: replay saves the transitions of the accounted episodes, then the
-    // learner its state beside them.
-    let save_full = |trainer: &mut Trainer,
-                     accounted: &Cut,
-                     c: &mut LearnerCounters|
-     -> anyhow::Result<()> {
+        },
+    )?;
+    c.owed_steps = ratio.owed;
+    trainer.scalar("runtime/policy_lag", lag as f64)
+}
+
+/// The learner's ends of the run's services.
+struct Ports {
+    bus: Bus,
+    episodes: ipc::Subscriber<EpisodeMsg>,
+    client: ipc::SampleClient,
+    snapshots: ipc::SnapshotClient,
+    control: ipc::Publisher<ControlMsg>,
+    weights: ipc::Publisher<[f32], WeightsHeader>,
+    listener: ipc::Listener,
+    wake_actors: ipc::Notifier,
+    wake_replay: ipc::Notifier,
+    timeout: Duration,
+}
+
+impl Ports {
+    /// Opens them for the run of `cfg`, the weights for up to `max_len` f32.
+    fn open(cfg: &Config, max_len: usize) -> anyhow::Result<Self> {
+        ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
+        let bus = Bus::open(&cfg.runtime.run_id, "learner")?;
+        Ok(Self {
+            episodes: bus.episodes_subscriber()?,
+            client: bus.sample_client()?,
+            snapshots: bus.snapshot_client()?,
+            control: bus.control_publisher()?,
+            weights: bus.weights_publisher(max_len)?,
+            listener: bus.listener(Role::Learner)?,
+            wake_actors: bus.notifier(Role::Actors)?,
+            wake_replay: bus.notifier(Role::Replay)?,
+            timeout: Duration::from_secs_f64(cfg.runtime.peer_timeout),
+            bus,
+        })
+    }
+
+    /// The trainer's current policies to the actors, with its progress and `accounted`.
+    fn publish(
+        &self,
+        trainer: &Trainer,
+        accounted: &Cut,
+        header: &mut WeightsHeader,
+    ) -> anyhow::Result<()> {
+        let t = trainer.counters();
+        header.version = t.weight_version;
+        header.learner_steps = t.learner_steps;
+        header.env_steps = t.env_steps;
+        header.episodes = t.episodes;
+        header.accounted = *accounted;
+        let payload = weights_message(&trainer.policies(), header);
+        let sample = self
+            .weights
+            .loan_slice_uninit(payload.len())
+            .map_err(|e| anyhow::anyhow!("loan weights: {e:?}"))?;
+        let mut sample = sample.write_from_slice(&payload);
+        *sample.user_header_mut() = *header;
+        sample
+            .send()
+            .map_err(|e| anyhow::anyhow!("send weights: {e:?}"))?;
+        let _ = self.wake_actors.notify();
+        Ok(())
+    }
+
+    /// A full checkpoint: replay saves the transitions of the accounted episodes, then the
+    /// learner its state beside them.
+    fn save_full(
+        &self,
+        trainer: &mut Trainer,
+        accounted: &Cut,
+        c: &mut LearnerCounters,
+        start: Instant,
+    ) -> anyhow::Result<()> {
         let episodes = trainer.counters().episodes;
-        let pending = snapshots
+        let pending = self
+            .snapshots
             .send_copy(SnapshotRequest {
                 checkpoint: episodes,
                 cut: *accounted,
             })
             .map_err(|e| anyhow::anyhow!("send snapshot request: {e:?}"))?;
-        let _ = wake_replay.notify();
+        let _ = self.wake_replay.notify();
         let done = await_replay(
-            &bus,
-            &listener,
-            timeout,
+            &self.bus,
+            &self.listener,
+            self.timeout,
             &format!("replay did not save its buffer for checkpoint {episodes}"),
             || {
                 Ok(pending
@@ -161,135 +358,20 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
         c.wall_seconds = start.elapsed().as_secs_f64();
         trainer.save_checkpoint(accounted, serde_json::to_value(&*c)?)?;
         Ok(())
-    };
-    publish(&trainer, &accounted, &mut header)?;
-    ipc::publish_copy(&control, ControlMsg::Start, 0, Duration::ZERO, &|| false)?;
-
-    let mut pending: Vec<EpisodeMsg> = Vec::new();
-    let mut arrivals = Arrivals::new(cfg.runtime.actors as usize, &accounted, timeout);
-    let mut ratio = Ratio::of(cfg, c.owed_steps);
-    let mut stalled = None;
-    let result = (|| -> anyhow::Result<()> {
-        while !trainer.done() {
-            if bus.terminated() {
-                tracing::info!("learner: interrupted, saving the run as it stands");
-                break;
-            }
-            while let Some(s) = episodes
-                .receive()
-                .map_err(|e| anyhow::anyhow!("receive episodes: {e:?}"))?
-            {
-                let msg = *s.payload();
-                c.restarts += arrivals.heard(&msg)?;
-                pending.push(msg);
-            }
-            if pending.is_empty() {
-                // A (re)started actor gets the newest weights and the start command from
-                // the services' history once the publishers see it.
-                let _ = weights.update_connections();
-                let _ = control.update_connections();
-                if let Some(who) = arrivals.silence.check() {
-                    // Nothing to train on and no actor talks: save, then stop naming them.
-                    tracing::error!("learner: {who}: saving the run and stopping");
-                    stalled = Some(who);
-                    break;
-                }
-                ipc::wait(&listener, Duration::from_millis(100));
-                continue;
-            }
-            // Across actors in the order they were sent (one drain may return one
-            // publisher's whole queue first). Sync: one episode end, then new weights;
-            // async: every pending one, then new weights once.
-            pending.sort_by_key(|m| (m.sent_ns, m.actor));
-            let take = match cfg.runtime.mode {
-                Mode::Sync => 1,
-                Mode::Async => pending.len(),
-            };
-            for _ in 0..take {
-                let msg = pending.remove(0);
-                let a = msg.actor as usize;
-                accounted.add(EpisodeId {
-                    actor: msg.actor,
-                    generation: msg.generation as u8,
-                    episode: msg.episode,
-                });
-                c.per_actor_episodes[a] += 1;
-                let lag = trainer.counters().weight_version - msg.weight_version;
-                c.policy_lag_sum += lag;
-                c.max_policy_lag = c.max_policy_lag.max(lag);
-                let steps = ratio.steps(msg.length);
-                let mut sampler = Sampler {
-                    bus: &bus,
-                    client: &client,
-                    listener: &listener,
-                    wake_replay: &wake_replay,
-                    batch: trainer.replay_batch_size(),
-                    timeout,
-                    after: accounted,
-                    remaining: steps,
-                    pending: None,
-                };
-                let replay_len = (trainer.counters().env_steps as usize + msg.length as usize)
-                    .min(cfg.replay.capacity);
-                trainer.episode_end(
-                    msg.actor,
-                    &EpisodeSummary::from(&msg),
-                    replay_len,
-                    steps,
-                    |batch| {
-                        sampler.next(batch)?;
-                        c.sampled += batch.len() as u64;
-                        Ok(())
-                    },
-                )?;
-                c.owed_steps = ratio.owed;
-                trainer.scalar("runtime/policy_lag", lag as f64)?;
-                if trainer.done() {
-                    break;
-                }
-            }
-            // Checkpoint before the new weights go out: in lockstep no actor has started
-            // an episode past the checkpoint yet.
-            if trainer.checkpoint_due() {
-                save_full(&mut trainer, &accounted, &mut c)?;
-            }
-            publish(&trainer, &accounted, &mut header)?;
-        }
-        // The end of the run, an interruption or silent actors: save it as it stands.
-        if trainer.checkpoint_pending() {
-            save_full(&mut trainer, &accounted, &mut c)?;
-        }
-        Ok(())
-    })();
-    // Episode ends past the budget (or an interruption): played and in replay, not
-    // trained on; counted, so what the actors made adds up.
-    while let Ok(Some(s)) = episodes.receive() {
-        pending.push(*s.payload());
     }
-    c.unaccounted_episodes += pending.len() as u64;
-    c.unaccounted_env_steps += pending.iter().map(|m| m.length as u64).sum::<u64>();
-    let result = result.and_then(|()| match stalled {
-        Some(who) => Err(anyhow::anyhow!(
-            "learner: {who} (stopped or stalled?): the run is saved as it stood; go on with --resume"
-        )),
-        None => Ok(()),
-    });
-    // Whatever happened, tell every process the run is over.
-    let _ = ipc::publish_copy(&control, ControlMsg::Shutdown, 0, Duration::ZERO, &|| false);
-    let _ = wake_actors.notify();
-    let _ = wake_replay.notify();
-    result?;
 
-    let t = trainer.counters();
-    c.episodes = t.episodes;
-    c.env_steps = t.env_steps;
-    c.learner_steps = t.learner_steps;
-    c.weight_version = t.weight_version;
-    c.gradient_steps_per_episode = t.learner_steps as f64 / t.episodes.max(1) as f64;
-    c.mean_policy_lag = c.policy_lag_sum as f64 / t.episodes.max(1) as f64;
-    let report = trainer.finish()?;
-    c.wall_seconds = start.elapsed().as_secs_f64();
-    Ok((report, c))
+    /// Tells every process the run is over.
+    fn shutdown(&self) {
+        let _ = ipc::publish_copy(
+            &self.control,
+            ControlMsg::Shutdown,
+            0,
+            Duration::ZERO,
+            &|| false,
+        );
+        let _ = self.wake_actors.notify();
+        let _ = self.wake_replay.notify();
+    }
 }
 
 /// What the learner knows of each actor from its arriving episode ends: when it was last
