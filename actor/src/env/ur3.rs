@@ -305,150 +305,189 @@ pub struct Scene {
     reference: [f32; 6],
 }
 
-impl Scene {
-    pub fn build(cfg: &EnvConfig, layout: &Layout) -> Scene {
-        let mut world = PhysicsWorld::new();
-        world.gravity = Vector::new(0.0, 0.0, -9.81);
-        let ip = &mut world.integration_parameters;
-        ip.dt = cfg.control_dt / cfg.substeps as f32;
-        ip.num_solver_iterations = cfg.solver_iterations as usize;
-        ip.friction_in_bias_pass = true;
+/// A physics world with the env's gravity, substep and solver settings.
+fn new_world(cfg: &EnvConfig) -> PhysicsWorld {
+    let mut world = PhysicsWorld::new();
+    world.gravity = Vector::new(0.0, 0.0, -9.81);
+    let ip = &mut world.integration_parameters;
+    ip.dt = cfg.control_dt / cfg.substeps as f32;
+    ip.num_solver_iterations = cfg.solver_iterations as usize;
+    ip.friction_in_bias_pass = true;
 
-        // Table and target.
-        let table_body = world.insert_body(RigidBodyBuilder::fixed());
-        let table = world.insert_collider(
-            ColliderBuilder::cuboid(TABLE_HALF[0], TABLE_HALF[1], TABLE_HALF[2])
-                .translation(Vector::from_array(TABLE_CENTER))
-                .friction(TABLE_FRICTION)
-                .friction_combine_rule(CoefficientCombineRule::Min)
-                .collision_groups(groups(G_TABLE, G_ARM | G_GRIPPER | G_OBJECT)),
-            Some(table_body),
-        );
-        let target_pos = v3(layout.target);
-        let target = world.insert_collider(
-            ColliderBuilder::ball(TARGET_RADIUS)
-                .translation(target_pos)
-                .sensor(true)
-                .active_events(ActiveEvents::COLLISION_EVENTS)
-                .collision_groups(groups(G_SENSOR, G_OBJECT)),
-            Some(table_body),
-        );
+    world
+}
 
-        // Objects.
-        let half = CUBE_SIZE / 2.0;
-        let cube = world.insert(
+/// The fixed table and, on it, the target sensor: (table, target, its position).
+fn add_table_and_target(
+    world: &mut PhysicsWorld,
+    layout: &Layout,
+) -> (ColliderHandle, ColliderHandle, Vector) {
+    // Table and target.
+    let table_body = world.insert_body(RigidBodyBuilder::fixed());
+    let table = world.insert_collider(
+        ColliderBuilder::cuboid(TABLE_HALF[0], TABLE_HALF[1], TABLE_HALF[2])
+            .translation(Vector::from_array(TABLE_CENTER))
+            .friction(TABLE_FRICTION)
+            .friction_combine_rule(CoefficientCombineRule::Min)
+            .collision_groups(groups(G_TABLE, G_ARM | G_GRIPPER | G_OBJECT)),
+        Some(table_body),
+    );
+    let target_pos = v3(layout.target);
+    let target = world.insert_collider(
+        ColliderBuilder::ball(TARGET_RADIUS)
+            .translation(target_pos)
+            .sensor(true)
+            .active_events(ActiveEvents::COLLISION_EVENTS)
+            .collision_groups(groups(G_SENSOR, G_OBJECT)),
+        Some(table_body),
+    );
+
+    (table, target, target_pos)
+}
+
+/// The cube and, for Pick-and-Drag, the stick.
+fn add_objects(
+    world: &mut PhysicsWorld,
+    layout: &Layout,
+) -> (
+    (RigidBodyHandle, ColliderHandle),
+    Option<(RigidBodyHandle, ColliderHandle)>,
+) {
+    // Objects.
+    let half = CUBE_SIZE / 2.0;
+    let cube = world.insert(
+        RigidBodyBuilder::dynamic()
+            .pose(yaw_pose(layout.cube, layout.cube_yaw))
+            .can_sleep(false),
+        ColliderBuilder::cuboid(half, half, half)
+            .mass(CUBE_MASS)
+            .friction(GRIP_FRICTION)
+            .collision_groups(groups(G_OBJECT, Group::ALL)),
+    );
+    let stick = layout.stick.map(|(p, yaw)| {
+        world.insert(
             RigidBodyBuilder::dynamic()
-                .pose(yaw_pose(layout.cube, layout.cube_yaw))
+                .pose(yaw_pose(p, yaw))
                 .can_sleep(false),
-            ColliderBuilder::cuboid(half, half, half)
-                .mass(CUBE_MASS)
+            ColliderBuilder::cuboid(STICK_HALF[0], STICK_HALF[1], STICK_HALF[2])
+                .mass(STICK_MASS)
                 .friction(GRIP_FRICTION)
                 .collision_groups(groups(G_OBJECT, Group::ALL)),
+        )
+    });
+
+    (cube, stick)
+}
+
+/// The arm: a fixed base, then one body per DH link at its pose in `frames`, each on a
+/// motorized revolute multibody joint; the bodies (base first) and the joints.
+fn add_arm(
+    world: &mut PhysicsWorld,
+    frames: &[::nalgebra::Isometry3<f64>; 7],
+) -> ([RigidBodyHandle; 7], Vec<MultibodyJointHandle>) {
+    // Arm: a fixed base, then one body per DH link placed at its pose for q0.
+    let base = world.insert_body(RigidBodyBuilder::fixed().pose(pose_of(&frames[0])));
+    world.insert_collider(
+        ColliderBuilder::cylinder(0.05, kin::BASE_RADIUS as f32)
+            .rotation(Vector::new(PI / 2.0, 0.0, 0.0))
+            .translation(Vector::new(0.0, 0.0, 0.05))
+            .density(0.0)
+            .collision_groups(groups(G_ARM, G_OBJECT)),
+        Some(base),
+    );
+    let mut link_bodies = [base; 7];
+    let mut joint_handles = Vec::with_capacity(8);
+    for (i, data) in JOINTS.iter().enumerate() {
+        let fixed = kin::dh_fixed(i);
+        let prev_origin = fixed.inverse() * ::nalgebra::Point3::origin();
+        let seg = (fixed.translation.vector).norm() as f32;
+        let m = data.mass as f32;
+        let r = data.radius as f32;
+        let inertia = m * (seg * seg / 12.0 + r * r / 4.0);
+        let body = world.insert_body(
+            RigidBodyBuilder::dynamic()
+                .pose(pose_of(&frames[i + 1]))
+                .additional_mass_properties(MassProperties::new(
+                    v3(data.com),
+                    m,
+                    Vector::splat(inertia),
+                ))
+                .can_sleep(false),
         );
-        let stick = layout.stick.map(|(p, yaw)| {
-            world.insert(
-                RigidBodyBuilder::dynamic()
-                    .pose(yaw_pose(p, yaw))
-                    .can_sleep(false),
-                ColliderBuilder::cuboid(STICK_HALF[0], STICK_HALF[1], STICK_HALF[2])
-                    .mass(STICK_MASS)
-                    .friction(GRIP_FRICTION)
-                    .collision_groups(groups(G_OBJECT, Group::ALL)),
+        // The shoulder's capsule starts at the table top: it must not collide with it.
+        let filter = if i == 0 { G_OBJECT } else { G_OBJECT | G_TABLE };
+        world.insert_collider(
+            ColliderBuilder::capsule_from_endpoints(
+                Vector::ZERO,
+                v3([prev_origin.x, prev_origin.y, prev_origin.z]),
+                r,
             )
-        });
-
-        // Arm: a fixed base, then one body per DH link placed at its pose for q0.
-        let frames = kin::frames(&layout.q0);
-        let base = world.insert_body(RigidBodyBuilder::fixed().pose(pose_of(&frames[0])));
-        world.insert_collider(
-            ColliderBuilder::cylinder(0.05, kin::BASE_RADIUS as f32)
-                .rotation(Vector::new(PI / 2.0, 0.0, 0.0))
-                .translation(Vector::new(0.0, 0.0, 0.05))
-                .density(0.0)
-                .collision_groups(groups(G_ARM, G_OBJECT)),
-            Some(base),
+            .density(0.0)
+            .collision_groups(groups(G_ARM, filter)),
+            Some(body),
         );
-        let mut link_bodies = [base; 7];
-        let mut joint_handles = Vec::with_capacity(8);
-        for (i, data) in JOINTS.iter().enumerate() {
-            let fixed = kin::dh_fixed(i);
-            let prev_origin = fixed.inverse() * ::nalgebra::Point3::origin();
-            let seg = (fixed.translation.vector).norm() as f32;
-            let m = data.mass as f32;
-            let r = data.radius as f32;
-            let inertia = m * (seg * seg / 12.0 + r * r / 4.0);
-            let body = world.insert_body(
-                RigidBodyBuilder::dynamic()
-                    .pose(pose_of(&frames[i + 1]))
-                    .additional_mass_properties(MassProperties::new(
-                        v3(data.com),
-                        m,
-                        Vector::splat(inertia),
-                    ))
-                    .can_sleep(false),
-            );
-            // The shoulder's capsule starts at the table top: it must not collide with it.
-            let filter = if i == 0 { G_OBJECT } else { G_OBJECT | G_TABLE };
-            world.insert_collider(
-                ColliderBuilder::capsule_from_endpoints(
-                    Vector::ZERO,
-                    v3([prev_origin.x, prev_origin.y, prev_origin.z]),
-                    r,
-                )
-                .density(0.0)
-                .collision_groups(groups(G_ARM, filter)),
-                Some(body),
-            );
-            let frame2 = pose_of(&fixed.inverse()) * Pose::from_rotation(x_to_z());
-            let mut joint = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
-                .local_frame1(Pose::from_rotation(x_to_z()))
-                .local_frame2(frame2)
-                .contacts_enabled(false)
-                .motor_max_force(JointAxis::AngX, data.max_effort as f32)
-                .set_motor(JointAxis::AngX, 0.0, 0.0, ARM_STIFFNESS, ARM_DAMPING);
-            if let Some(limit) = data.limit {
-                joint = joint.limits(JointAxis::AngX, [-limit as f32, limit as f32]);
-            }
-            let h = world
-                .insert_multibody_joint(link_bodies[i], body, joint.build())
-                .expect("a chain link attaches to its parent");
-            joint_handles.push(h);
-            link_bodies[i + 1] = body;
+        let frame2 = pose_of(&fixed.inverse()) * Pose::from_rotation(x_to_z());
+        let mut joint = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
+            .local_frame1(Pose::from_rotation(x_to_z()))
+            .local_frame2(frame2)
+            .contacts_enabled(false)
+            .motor_max_force(JointAxis::AngX, data.max_effort as f32)
+            .set_motor(JointAxis::AngX, 0.0, 0.0, ARM_STIFFNESS, ARM_DAMPING);
+        if let Some(limit) = data.limit {
+            joint = joint.limits(JointAxis::AngX, [-limit as f32, limit as f32]);
         }
+        let h = world
+            .insert_multibody_joint(link_bodies[i], body, joint.build())
+            .expect("a chain link attaches to its parent");
+        joint_handles.push(h);
+        link_bodies[i + 1] = body;
+    }
 
-        // Gripper: the palm on the flange body, two fingers on prismatic joints along +-y6.
-        let flange = link_bodies[6];
+    (link_bodies, joint_handles)
+}
+
+/// The gripper on the `flange` body at `flange_pose`: the palm and two fingers on
+/// prismatic joints (appended to `joint_handles`) with their pad sensors.
+fn add_gripper(
+    world: &mut PhysicsWorld,
+    cfg: &EnvConfig,
+    flange: RigidBodyHandle,
+    flange_pose: &::nalgebra::Isometry3<f64>,
+    joint_handles: &mut Vec<MultibodyJointHandle>,
+) -> ([RigidBodyHandle; 2], [ColliderHandle; 2]) {
+    // Gripper: the palm on the flange body, two fingers on prismatic joints along +-y6.
+    world.insert_collider(
+        ColliderBuilder::cuboid(PALM_HALF[0], PALM_HALF[1], PALM_HALF[2])
+            .translation(Vector::new(0.0, 0.0, PALM_Z))
+            .mass(PALM_MASS)
+            .friction(GRIP_FRICTION)
+            .collision_groups(groups(G_GRIPPER, G_OBJECT | G_TABLE)),
+        Some(flange),
+    );
+    let mut finger_bodies = [flange; 2];
+    let mut pad_sensors = Vec::with_capacity(2);
+    let finger_pose0 = flange_pose * ::nalgebra::Translation3::new(0.0, 0.0, TCP_OFFSET);
+    for (k, side) in [1.0f32, -1.0].into_iter().enumerate() {
+        let axis_rot = Rotation::from_rotation_z(side * PI / 2.0); // X -> +-y6
+        let body = world.insert_body(
+            RigidBodyBuilder::dynamic()
+                .pose(pose_of(&finger_pose0).prepend_translation(Vector::new(
+                    0.0,
+                    side * FINGER_OPEN,
+                    0.0,
+                )))
+                .can_sleep(false),
+        );
         world.insert_collider(
-            ColliderBuilder::cuboid(PALM_HALF[0], PALM_HALF[1], PALM_HALF[2])
-                .translation(Vector::new(0.0, 0.0, PALM_Z))
-                .mass(PALM_MASS)
+            ColliderBuilder::cuboid(FINGER_HALF[0], FINGER_HALF[1], FINGER_HALF[2])
+                .translation(Vector::new(0.0, side * FINGER_HALF[1], 0.0))
+                .mass(FINGER_MASS)
                 .friction(GRIP_FRICTION)
                 .collision_groups(groups(G_GRIPPER, G_OBJECT | G_TABLE)),
-            Some(flange),
+            Some(body),
         );
-        let mut finger_bodies = [flange; 2];
-        let mut pad_sensors = [table; 2];
-        let finger_pose0 = frames[6] * ::nalgebra::Translation3::new(0.0, 0.0, TCP_OFFSET);
-        for (k, side) in [1.0f32, -1.0].into_iter().enumerate() {
-            let axis_rot = Rotation::from_rotation_z(side * PI / 2.0); // X -> +-y6
-            let body = world.insert_body(
-                RigidBodyBuilder::dynamic()
-                    .pose(pose_of(&finger_pose0).prepend_translation(Vector::new(
-                        0.0,
-                        side * FINGER_OPEN,
-                        0.0,
-                    )))
-                    .can_sleep(false),
-            );
+        pad_sensors.push(
             world.insert_collider(
-                ColliderBuilder::cuboid(FINGER_HALF[0], FINGER_HALF[1], FINGER_HALF[2])
-                    .translation(Vector::new(0.0, side * FINGER_HALF[1], 0.0))
-                    .mass(FINGER_MASS)
-                    .friction(GRIP_FRICTION)
-                    .collision_groups(groups(G_GRIPPER, G_OBJECT | G_TABLE)),
-                Some(body),
-            );
-            pad_sensors[k] = world.insert_collider(
                 ColliderBuilder::cuboid(
                     FINGER_HALF[0] * 0.9,
                     PAD_SENSOR_DEPTH,
@@ -459,30 +498,50 @@ impl Scene {
                 .active_events(ActiveEvents::COLLISION_EVENTS)
                 .collision_groups(groups(G_SENSOR, G_OBJECT)),
                 Some(body),
+            ),
+        );
+        let joint = GenericJointBuilder::new(JointAxesMask::LOCKED_PRISMATIC_AXES)
+            .local_frame1(Pose::from_parts(
+                Vector::new(0.0, 0.0, TCP_OFFSET as f32),
+                axis_rot,
+            ))
+            .local_frame2(Pose::from_rotation(axis_rot))
+            .contacts_enabled(false)
+            .limits(JointAxis::LinX, [FINGER_CLOSED, FINGER_OPEN])
+            .motor_max_force(JointAxis::LinX, cfg.finger_force)
+            .set_motor(
+                JointAxis::LinX,
+                FINGER_OPEN,
+                0.0,
+                FINGER_STIFFNESS,
+                FINGER_DAMPING,
             );
-            let joint = GenericJointBuilder::new(JointAxesMask::LOCKED_PRISMATIC_AXES)
-                .local_frame1(Pose::from_parts(
-                    Vector::new(0.0, 0.0, TCP_OFFSET as f32),
-                    axis_rot,
-                ))
-                .local_frame2(Pose::from_rotation(axis_rot))
-                .contacts_enabled(false)
-                .limits(JointAxis::LinX, [FINGER_CLOSED, FINGER_OPEN])
-                .motor_max_force(JointAxis::LinX, cfg.finger_force)
-                .set_motor(
-                    JointAxis::LinX,
-                    FINGER_OPEN,
-                    0.0,
-                    FINGER_STIFFNESS,
-                    FINGER_DAMPING,
-                );
-            let h = world
-                .insert_multibody_joint(flange, body, joint.build())
-                .expect("a finger attaches to the flange");
-            joint_handles.push(h);
-            finger_bodies[k] = body;
-        }
+        let h = world
+            .insert_multibody_joint(flange, body, joint.build())
+            .expect("a finger attaches to the flange");
+        joint_handles.push(h);
+        finger_bodies[k] = body;
+    }
 
+    (finger_bodies, [pad_sensors[0], pad_sensors[1]])
+}
+
+impl Scene {
+    /// The scene of `layout`: table, target sensor, objects, the arm as one multibody and
+    /// the coupled gripper, the arm at `layout.q0`.
+    pub fn build(cfg: &EnvConfig, layout: &Layout) -> Scene {
+        let mut world = new_world(cfg);
+        let (table, target, target_pos) = add_table_and_target(&mut world, layout);
+        let (cube, stick) = add_objects(&mut world, layout);
+        let frames = kin::frames(&layout.q0);
+        let (link_bodies, mut joint_handles) = add_arm(&mut world, &frames);
+        let (finger_bodies, pad_sensors) = add_gripper(
+            &mut world,
+            cfg,
+            link_bodies[6],
+            &frames[6],
+            &mut joint_handles,
+        );
         let link_id = |world: &PhysicsWorld, h: MultibodyJointHandle| {
             world.multibody_joints.get(h).expect("joint exists").1
         };
