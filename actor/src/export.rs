@@ -38,10 +38,7 @@ fn names(count: usize) -> &'static [&'static str] {
 /// Writes the policies of `checkpoint` (a learner checkpoint with its `config.toml`
 /// beside it) to `out`.
 pub fn export(checkpoint: &Path, out: &Path) -> anyhow::Result<ExportReport> {
-    let sums = std::path::PathBuf::from(format!("{}.sha256", checkpoint.display()));
-    if !common::checkpoints::verify_sums(&sums)? {
-        tracing::warn!(file = %checkpoint.display(), "no checksum beside the checkpoint: not verified");
-    }
+    common::checkpoints::verify_beside(checkpoint)?;
     let (cfg, policies) = crate::trained::policies(checkpoint)?;
     let names = names(policies.len());
     let mut meta = metadata(&cfg);

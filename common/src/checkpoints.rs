@@ -93,6 +93,16 @@ pub fn write_sums(list: &Path, files: &[&str]) -> std::io::Result<()> {
     std::fs::rename(&tmp, list)
 }
 
+/// Checks a final checkpoint `file` against the `<file>.sha256` beside it (bad input
+/// naming it if it changed); warns when there is none (written before checksums).
+pub fn verify_beside(file: &Path) -> Result<(), BadInput> {
+    let list = std::path::PathBuf::from(format!("{}.sha256", file.display()));
+    if !verify_sums(&list)? {
+        tracing::warn!(file = %file.display(), "no checksum beside the checkpoint: not verified");
+    }
+    Ok(())
+}
+
 /// Checks every file named in the checksum list `list`; `Ok(false)` if there is no list
 /// (written before checksums were recorded), bad input naming the file that is missing
 /// or has changed.

@@ -10,7 +10,7 @@ use common::policy::PolicyWeights;
 use common::transition::EpisodeId;
 use common::{checkpoints, seeds, Config};
 use learning::methods::{self, Learner};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// How the deployed policy did over evaluation episodes (on the task's own rules; the
 /// return is the paper's reward).
@@ -80,10 +80,7 @@ pub fn evaluate_checkpoint(
     let dir = checkpoint_path.parent().unwrap_or(Path::new("."));
     let config_path = dir.join("config.toml");
     let cfg = Config::load(Some(&config_path), &[])?;
-    let sums = PathBuf::from(format!("{}.sha256", checkpoint_path.display()));
-    if !checkpoints::verify_sums(&sums)? {
-        tracing::warn!(file = %checkpoint_path.display(), "no checksum beside the checkpoint: not verified");
-    }
+    checkpoints::verify_beside(checkpoint_path)?;
     let (learner, c) =
         load_learner(&cfg, checkpoint_path).map_err(|e| common::cli::BadInput(format!("{e:#}")))?;
     if let Some(net) = non_finite_policy(&learner.policies(), c.learner_steps) {
