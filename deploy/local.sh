@@ -14,6 +14,14 @@
 #   with --set train.total_env_steps=...); a --config runs as it says. --resume goes on
 #   with a stopped run from its latest checkpoint (its config.toml plus any --set, e.g. a
 #   larger train.total_env_steps). A new run never reuses an existing run directory.
+# Across hosts (docs/hosts.md): N is then the run's actors on all hosts together, and
+#   --actors LIST   the actor indices this host runs, e.g. 0 or 1,2 (default: all N)
+#   --listen EP     this host runs replay and the learner, and a bridge that listens on
+#                   Zenoh endpoint EP (e.g. tcp/0.0.0.0:7447) for the actors' hosts
+#   --connect EP    this host runs only the actors of --actors, and a bridge that connects
+#                   to the learner's host at EP; it ends when that bridge does
+#   --host NAME     this host's name in the bridge's messages (default: hostname)
+#   --runs DIR      where run directories go (default: runs/ of the project)
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 actors=
@@ -21,6 +29,11 @@ config=
 sets=()
 run_id=
 resume=
+here=
+listen=
+connect=
+host=$(hostname)
+runs_flag=
 if [[ $# -gt 0 && $1 =~ ^[0-9]+$ ]]; then
   actors=$1
   shift
@@ -34,6 +47,11 @@ while [[ $# -gt 0 ]]; do
     --set) value "$1" "KEY=VALUE" "${2:-}"; sets+=(--set "$2"); shift 2 ;;
     --run-id) value "$1" "a name" "${2:-}"; run_id=$2; shift 2 ;;
     --resume) value "$1" "a run directory" "${2:-}"; resume=$2; shift 2 ;;
+    --actors) value "$1" "actor indices, e.g. 1,2" "${2:-}"; here=$2; shift 2 ;;
+    --listen) value "$1" "a Zenoh endpoint, e.g. tcp/0.0.0.0:7447" "${2:-}"; listen=$2; shift 2 ;;
+    --connect) value "$1" "a Zenoh endpoint, e.g. tcp/10.0.0.1:7447" "${2:-}"; connect=$2; shift 2 ;;
+    --host) value "$1" "a name" "${2:-}"; host=$2; shift 2 ;;
+    --runs) value "$1" "a directory" "${2:-}"; runs_flag=$2; shift 2 ;;
     -h|--help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;;
     *) echo "deploy/local.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
@@ -60,16 +78,20 @@ else
   name=$(basename "$(dirname "$config")")-$(basename "$config" .toml)
   run_id=${run_id:-$name-$(date +%Y%m%d-%H%M%S)}
   runs=$root/runs
+  [[ -n $runs_flag ]] && runs=$(mkdir -p "$runs_flag" && cd "$runs_flag" && pwd)
 fi
+[[ -n $listen && -n $connect ]] && bad "--listen and --connect: a host is either the learner's (--listen) or an actors' host (--connect)"
+[[ -n $resume && ( -n $connect || -n $listen ) ]] && bad "--resume across hosts is not supported yet: resume the run on one host (deploy/local.sh N --resume DIR runs all N actors here)"
+[[ -n $connect && -z $here ]] && bad "--connect needs --actors LIST: the actor indices this host runs"
+if [[ -n $here && ! $here =~ ^[0-9]+(,[0-9]+)*$ ]]; then bad "--actors $here: expected actor indices such as 0 or 1,2"; fi
 [[ -n $actors ]] && sets+=(--set "runtime.actors=$actors")
 
 "$root/deploy/bootstrap.sh"
 bin=$root/target/release
 run_dir=$runs/$run_id
 [[ -e $runs && ! -d $runs ]] && bad "$runs: exists and is not a directory (runs go there)"
-common=(--config "$config" "${sets[@]}"
-  --set "runtime.run_id=\"$run_id\"" --set "runtime.iceoryx2_config=\"$root/configs/iceoryx2.toml\""
-  --set "train.runs_dir=\"$runs\"")
+common=(--config "$config" --set "runtime.iceoryx2_config=\"$root/configs/iceoryx2.toml\"" "${sets[@]}"
+  --set "runtime.run_id=\"$run_id\"" --set "train.runs_dir=\"$runs\"")
 # Bad input stops here with exit code 2: nothing started, nothing written.
 "$bin/learner" check "${common[@]}" > /dev/null
 if [[ -z $resume && -e $run_dir/config.toml ]]; then
@@ -85,6 +107,16 @@ else
   mode=()
 fi
 actors=${#first_gens[@]}
+# The actors this host runs: --actors, else all of them.
+if [[ -n $here ]]; then
+  IFS=, read -ra ids <<< "$here"
+  for i in "${ids[@]}"; do
+    ((i < actors)) || bad "--actors $here: actor $i, but the run has $actors actor(s) (N, or runtime.actors)"
+  done
+else
+  ids=()
+  for ((i = 0; i < actors; i++)); do ids+=("$i"); done
+fi
 
 # Everything checked (read only so far). One launch per run directory: an flock on
 # $run_dir/.lock, held by this script and, by inheritance (EBE_RUN_LOCK_FD), by every
@@ -121,17 +153,33 @@ start() { # slot name generation command...
 }
 # Logs are appended to on resume: show only this attempt's part.
 log_start=$(stat -c %s "$run_dir/logs/learner.log" 2> /dev/null || echo 0)
-start 0 replay 0 "$bin/replay" run "${common[@]}" "${mode[@]}"
-start 1 learner 0 "$bin/learner" run "${common[@]}" "${mode[@]}" --json
-for ((i = 0; i < actors; i++)); do
+# Slot 1 is the process whose end ends the run here: the learner, or on an actors' host
+# the bridge (it ends on the learner's shutdown).
+if [[ -z $connect ]]; then
+  start 0 replay 0 "$bin/replay" run "${common[@]}" "${mode[@]}"
+  start 1 learner 0 "$bin/learner" run "${common[@]}" "${mode[@]}" --json
+  what="replay, learner and ${#ids[@]} of $actors actor(s)"
+else
+  pids[0]=0
+  start 1 bridge 0 "$bin/bridge" run "${common[@]}" --side actors --host "$host" --connect "$connect"
+  what="the bridge to $connect and ${#ids[@]} of $actors actor(s)"
+fi
+for i in "${ids[@]}"; do
   start $((i + 2)) "actor-$i" "${first_gens[$i]}" "$bin/actor" run "${common[@]}" --actor "$i" --generation "${first_gens[$i]}"
   restarts[$((i + 2))]=0
 done
+if [[ -n $listen ]]; then
+  start $((actors + 2)) bridge 0 "$bin/bridge" run "${common[@]}" --side learner --host "$host" --listen "$listen"
+  what="$what, and the bridge on $listen"
+fi
 verb=started
 [[ -n $resume ]] && verb=resumed
-echo "run $run_id (launch $EBE_LAUNCH): replay, learner and $actors actor(s) $verb; logs in $run_dir/logs" >&2
-# Progress: a live bar on a terminal, the learner's log otherwise.
-if [[ -t 2 ]]; then
+echo "run $run_id (launch $EBE_LAUNCH, host $host): $what $verb; logs in $run_dir/logs" >&2
+# Progress: a live bar on a terminal, the learner's log otherwise (the bridge's on an
+# actors' host).
+if [[ -n $connect ]]; then
+  tail -F "$run_dir/logs/bridge.log" 2> /dev/null &
+elif [[ -t 2 ]]; then
   "$bin/learner" progress "$run_dir" --pid "${pids[1]}" &
 else
   tail -c +$((log_start + 1)) -F "$run_dir/logs/learner.log" 2> /dev/null &
@@ -157,9 +205,9 @@ interrupted=0
 # nowhere to go).
 trap '{ echo "stopping: the learner saves the run as it stands" >&2; } 2> /dev/null || true; interrupted=1; stop_all' INT TERM HUP
 
-# Supervise until the learner ends the run: a dead actor is restarted (a new generation
-# with fresh seed streams; its unfinished episode never reached replay); a dead replay
-# stops the run.
+# Supervise until the learner (the bridge, on an actors' host) ends the run: a dead actor
+# is restarted (a new generation with fresh seed streams; its unfinished episode never
+# reached replay); a dead replay or bridge stops the run.
 failed=0
 max_restarts=5
 learner_pid=${pids[1]}

@@ -11,6 +11,10 @@ use common::{checkpoints, seeds, Config, Transition};
 use std::time::{Duration, Instant};
 
 /// How long the replay process keeps serving after a termination signal at most.
+/// After the shutdown, replay takes what still arrives until none came for
+/// `SHUTDOWN_QUIET`, for at most `SHUTDOWN_DRAIN`.
+const SHUTDOWN_QUIET: Duration = Duration::from_millis(300);
+const SHUTDOWN_DRAIN: Duration = Duration::from_secs(2);
 const SIGNAL_GRACE: Duration = Duration::from_secs(20);
 /// After a termination signal, how long the learner may stay silent before replay takes it
 /// for gone and ends (a live learner finishing its update block asks every few ms).
@@ -30,8 +34,9 @@ pub struct ReplayCounters {
     pub restored: u64,
     pub snapshots: u64,
     pub len: usize,
-    /// Per actor, transitions received.
+    /// Per actor, transitions received, and inserted (a slice is one actor's).
     pub per_actor: Vec<u64>,
+    pub per_actor_inserted: Vec<u64>,
 }
 
 /// Serves the run of `cfg` until the learner's shutdown (or a termination signal); with
@@ -40,6 +45,7 @@ pub struct ReplayCounters {
 pub fn run(cfg: &Config, slow: Duration, resume: bool) -> anyhow::Result<ReplayCounters> {
     let mut c = ReplayCounters {
         per_actor: vec![0; cfg.runtime.actors as usize],
+        per_actor_inserted: vec![0; cfg.runtime.actors as usize],
         ..Default::default()
     };
     let (mut buffer, mut rng, inserted) = if resume {
@@ -85,6 +91,12 @@ pub fn run(cfg: &Config, slow: Duration, resume: bool) -> anyhow::Result<ReplayC
                 *a += slice.len() as u64;
             }
             let r = episodes.accept(slice, buffer);
+            if let Some(a) = slice
+                .first()
+                .and_then(|t| c.per_actor_inserted.get_mut(t.actor as usize))
+            {
+                *a += r.inserted as u64;
+            }
             c.inserted += r.inserted as u64;
             c.discarded += r.discarded as u64;
             n += slice.len();
@@ -196,7 +208,20 @@ pub fn run(cfg: &Config, slow: Duration, resume: bool) -> anyhow::Result<ReplayC
                 t.elapsed() > SIGNAL_GRACE || t.elapsed().min(quiet) > SIGNAL_LEARNER_SILENCE
             })
         {
-            drain(&mut buffer, &mut episodes, &mut c)?;
+            // What is still on its way (an actors' host's bridge forwards after the
+            // learner's end) goes in too: drained until no slice came for a while.
+            let (end, mut last) = (Instant::now(), Instant::now());
+            loop {
+                let before = c.received;
+                drain(&mut buffer, &mut episodes, &mut c)?;
+                if c.received > before {
+                    last = Instant::now();
+                }
+                if last.elapsed() > SHUTDOWN_QUIET || end.elapsed() > SHUTDOWN_DRAIN {
+                    break;
+                }
+                ipc::wait(&listener, Duration::from_millis(20));
+            }
             break;
         }
         // Alone, replay would wait for ever: a learner that never starts the run, or has

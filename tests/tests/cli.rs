@@ -136,7 +136,11 @@ fn shipped_configs_load() {
             let f = f.unwrap().path();
             if f.is_dir() {
                 check(&f, n);
-            } else if f.extension().is_some_and(|e| e == "toml") && !f.ends_with("iceoryx2.toml") {
+            } else if f.extension().is_some_and(|e| e == "toml")
+                && !f
+                    .file_name()
+                    .is_some_and(|n| n.to_string_lossy().starts_with("iceoryx2"))
+            {
                 let mut c = bin("actor");
                 c.args(["bench-env", "--steps", "1", "--json", "--config"])
                     .arg(&f);
