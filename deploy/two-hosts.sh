@@ -6,32 +6,37 @@
 # another machine would have). Each host is a deploy/local.sh launch of its own. A short
 # Pick-and-Lift run; then one JSON line, last, with what crossed the bridge.
 #
-# Usage: deploy/two-hosts.sh [--json] [--netns] [--set section.key=value ...]
+# Usage: deploy/two-hosts.sh [--json] [--netns] [--remote N] [--set section.key=value ...]
 #   --json    print only the JSON line (the launches' output goes to their logs)
+#   --remote N  actors on host b (default 2; host a always runs actor 0)
 #   --netns   each host in a network namespace of its own, joined by a veth pair
 #             (10.231.0.1 and .2), instead of both on loopback (needs ip netns, as root)
 #   --set     passed to both hosts (default: 6,000 env steps of the learnable Pick-and-Lift
 #             SAC config, 2 eval episodes)
 # JSON: published (by host b's actors), forwarded (by host b's bridge), received (by host
 # a's bridge), inserted (by replay, of host b's actors), lost (published - inserted),
-# transitions_per_s (received over the bridge's lifetime), episodes per actor, and both
+# transitions_per_s (received by host a's bridge) and env_steps_per_s over the learner's wall
+# time, episodes per actor, and both
 # hosts' exit codes.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 json=0
 netns=0
+remote=2
 sets=(--set train.total_env_steps=6000 --set train.eval_episodes=2)
 bad() { echo "deploy/two-hosts.sh: $*" >&2; exit 2; }
 while [[ $# -gt 0 ]]; do
   case $1 in
     --json) json=1; shift ;;
     --netns) netns=1; shift ;;
+    --remote) [[ ${2:-} =~ ^[1-9][0-9]*$ ]] || bad "--remote needs a number of actors >= 1"; remote=$2; shift 2 ;;
     --set) [[ -n ${2:-} ]] || bad "--set needs KEY=VALUE"; sets+=(--set "$2"); shift 2 ;;
     -h|--help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;;
     *) bad "unknown argument '$1' (see --help)" ;;
   esac
 done
 "$root/deploy/bootstrap.sh"
+n=$((remote + 1))
 config=$root/configs/learnable/pick-and-lift/sac.toml
 run_id=two-hosts-$(date +%Y%m%d-%H%M%S)
 port=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
@@ -67,12 +72,12 @@ mkdir -p "$runs_a"
 # Each host's launch in its own process group, as two terminals would have; Ctrl-C here
 # reaches both.
 set -m
-${in_a[@]+"${in_a[@]}"} "$root/deploy/local.sh" 3 --config "$config" "${sets[@]}" --run-id "$run_id" \
+${in_a[@]+"${in_a[@]}"} "$root/deploy/local.sh" "$n" --config "$config" "${sets[@]}" --run-id "$run_id" \
   --actors 0 --listen "$endpoint" --host a >> "$out" 2>&1 &
 pid_a=$!
-${in_b[@]+"${in_b[@]}"} "$root/deploy/local.sh" 3 --config "$config" "${sets[@]}" --run-id "$run_id" --runs "$runs_b" \
+${in_b[@]+"${in_b[@]}"} "$root/deploy/local.sh" "$n" --config "$config" "${sets[@]}" --run-id "$run_id" --runs "$runs_b" \
   --set "runtime.iceoryx2_config=\"$root/configs/iceoryx2-second-host.toml\"" \
-  --actors 1,2 --connect "$endpoint" --host b >> "$out" 2>&1 &
+  --actors "$(seq -s, 1 "$remote")" --connect "$endpoint" --host b >> "$out" 2>&1 &
 pid_b=$!
 set +m
 trap 'kill -INT -- -$pid_a -$pid_b 2> /dev/null || true' INT TERM HUP
@@ -87,17 +92,18 @@ wait "$pid_b" || code_b=$?
 
 link=loopback
 [[ $netns == 1 ]] && link=netns
-python3 - "$runs_a/$run_id" "$runs_b/$run_id" "$code_a" "$code_b" "$link" << 'EOF'
+python3 - "$runs_a/$run_id" "$runs_b/$run_id" "$code_a" "$code_b" "$link" "$n" << 'EOF'
 import json, sys, pathlib
 a, b = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2])
 def counters(d, name):
     p = d / "counters" / f"{name}.json"
     return json.loads(p.read_text()) if p.exists() else {}
-actors_b = [counters(b, f"actor-{i}") for i in (1, 2)]
+n = int(sys.argv[6])
+actors_b = [counters(b, f"actor-{i}") for i in range(1, n)]
 bridge_b, bridge_a = counters(b, "bridge-b"), counters(a, "bridge-a")
 replay, learner = counters(a, "replay"), counters(a, "learner")
 published = sum(c.get("published", 0) for c in actors_b)
-inserted = sum(replay.get("per_actor_inserted", [0, 0, 0])[1:3])
+inserted = sum(replay.get("per_actor_inserted", [0] * n)[1:n])
 seconds = learner.get("wall_seconds") or float("nan")
 print(json.dumps({
     "run": a.name,
@@ -108,6 +114,7 @@ print(json.dumps({
     "inserted": inserted,
     "lost": published - inserted,
     "transitions_per_s": bridge_a.get("transitions_received", 0) / seconds,
+    "env_steps_per_s": learner.get("env_steps", 0) / seconds,
     "episodes_per_actor": learner.get("per_actor_episodes"),
     "learner_steps": learner.get("learner_steps"),
     "exit_a": int(sys.argv[3]),
