@@ -78,7 +78,7 @@ else
   name=$(basename "$(dirname "$config")")-$(basename "$config" .toml)
   run_id=${run_id:-$name-$(date +%Y%m%d-%H%M%S)}
   runs=$root/runs
-  [[ -n $runs_flag ]] && runs=$(mkdir -p "$runs_flag" && cd "$runs_flag" && pwd)
+  [[ -n $runs_flag ]] && runs=$(realpath -m "$runs_flag")
 fi
 [[ -n $listen && -n $connect ]] && bad "--listen and --connect: a host is either the learner's (--listen) or an actors' host (--connect)"
 [[ -n $resume && ( -n $connect || -n $listen ) ]] && bad "--resume across hosts is not supported yet: resume the run on one host (deploy/local.sh N --resume DIR runs all N actors here)"
