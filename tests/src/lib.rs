@@ -86,6 +86,15 @@ pub fn run_logs(run_dir: &std::path::Path) -> String {
     s
 }
 
+/// A JSON array of counts (e.g. a counter per actor) as numbers.
+pub fn u64s(v: &serde_json::Value) -> Vec<u64> {
+    v.as_array()
+        .unwrap_or_else(|| panic!("not an array: {v}"))
+        .iter()
+        .map(|x| x.as_u64().unwrap_or_else(|| panic!("not a count: {x}")))
+        .collect()
+}
+
 /// stdout and stderr as text.
 pub fn texts(out: &Output) -> (String, String) {
     (

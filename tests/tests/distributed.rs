@@ -200,12 +200,7 @@ fn async_actors_are_accounted_in_send_order_and_held_to_the_ratio() {
     let played: u64 = (0..actors)
         .map(|a| u(&c.counters(&format!("actor-{a}")), "env_steps"))
         .sum();
-    let per_actor: Vec<u64> = learner["per_actor_episodes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64().unwrap())
-        .collect();
+    let per_actor: Vec<u64> = tests::u64s(&learner["per_actor_episodes"]);
     let episodes = u(&learner, "episodes");
     assert_eq!(episodes, budget / length, "{learner}");
     assert_eq!(per_actor.iter().sum::<u64>(), episodes, "{learner}");

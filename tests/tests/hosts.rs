@@ -131,12 +131,7 @@ fn two_hosts(flags: &[&str]) {
     // Every actor, local or remote, contributed episodes, and the learner trained as on one
     // host: algo.gradient_steps (50) at every accounted episode end once replay held a batch.
     let learner = json(run.join("counters/learner.json"));
-    let per_actor: Vec<u64> = learner["per_actor_episodes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64().unwrap())
-        .collect();
+    let per_actor: Vec<u64> = tests::u64s(&learner["per_actor_episodes"]);
     assert_eq!(per_actor.len(), 3, "{learner}");
     assert!(per_actor.iter().all(|&e| e > 0), "{learner}");
     assert_eq!(per_actor.iter().sum::<u64>(), n(&learner, "episodes"));
@@ -146,12 +141,7 @@ fn two_hosts(flags: &[&str]) {
     // Replay took whole episodes only, and its inserts per actor add up.
     let replay = json(run.join("counters/replay.json"));
     assert_eq!(n(&replay, "discarded"), 0, "{replay}");
-    let inserted: u64 = replay["per_actor_inserted"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64().unwrap())
-        .sum();
+    let inserted: u64 = tests::u64s(&replay["per_actor_inserted"]).iter().sum();
     assert_eq!(inserted, n(&replay, "inserted"), "{replay}");
 }
 
