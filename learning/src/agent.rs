@@ -7,7 +7,7 @@
 //! [`crate::reference`] on the same parameters, drawing the same noise;
 //! `tests/gradients.rs` holds the first to the second.
 
-use crate::manual::{self, data, data_mut, mlp_layers, tensor, twin_layers, Net};
+use crate::manual::{self, data, data_mut, mlp_layers, tensor, twin_layers, Buf, Layer};
 use crate::nets::{gaussian_log_density, GaussianPolicy, TwinCritic};
 use crate::optim::{Adam, Temperature};
 use crate::reference;
@@ -69,7 +69,8 @@ pub struct Sampled<'a> {
 
 /// The policy's forward pass and its reparameterized sample, kept for the backward pass.
 struct Draw {
-    acts: Vec<Tensor>,
+    /// Each layer's output.
+    outs: Vec<Buf>,
     /// Per [B, A] entry: noise, pre-squash sample, action, std, raw log-std.
     eps: Vec<f32>,
     u: Vec<f32>,
@@ -90,12 +91,12 @@ pub struct SacAgent {
     pub temperature: Temperature,
     /// The policy's sampling noise.
     pub noise: Rng,
-    /// Views of the parameters and of the persistent gradient buffers, per network.
-    actor: Net,
-    actor_grad: (Net, Tensor),
-    critics: [Net; 2],
-    targets: [Net; 2],
-    critic_grads: ([Net; 2], Tensor),
+    /// Where each layer's parameters sit in the flat tensors: the policy's, and critic
+    /// 0's of the twin (and of its target); the persistent gradient buffers.
+    actor_layers: Vec<Layer>,
+    critic_layers: Vec<Layer>,
+    actor_grad: Tensor,
+    critic_grad: Tensor,
     action: usize,
     gamma: f64,
     tau: f64,
@@ -125,18 +126,13 @@ impl SacAgent {
         let policy = GaussianPolicy::new(input, &net.actor_hidden, action, rng);
         let critic = TwinCritic::new(input + action, &net.critic_hidden, rng);
         let target = critic.clone_detached();
-        let actor_layers = mlp_layers(policy.net.sizes());
-        let twin = |j| twin_layers(critic.sizes(), j);
-        let actor_grad = policy.net.params.detach().zeros_like();
-        let critic_grad = critic.params.detach().zeros_like();
         Self {
             policy_opt: Adam::new(&policy.net.params, algo.lr),
             critic_opt: Adam::new(&critic.params, algo.lr),
-            actor: Net::new(&policy.net.params, actor_layers.clone()),
-            actor_grad: (Net::new(&actor_grad, actor_layers), actor_grad),
-            critics: [0, 1].map(|j| Net::new(&critic.params, twin(j))),
-            targets: [0, 1].map(|j| Net::new(&target.params, twin(j))),
-            critic_grads: ([0, 1].map(|j| Net::new(&critic_grad, twin(j))), critic_grad),
+            actor_layers: mlp_layers(policy.net.sizes()),
+            critic_layers: twin_layers(critic.sizes(), 0),
+            actor_grad: policy.net.params.detach().zeros_like(),
+            critic_grad: critic.params.detach().zeros_like(),
             policy,
             critic,
             target,
@@ -152,8 +148,8 @@ impl SacAgent {
     /// a ~ pi(.|x) reparameterized: u = mean + std * eps, a = tanh(u), with
     /// log pi(a|x) = sum(-eps^2 / 2 - log std - ln(2 pi) / 2) - sum log(1 - tanh(u)^2).
     fn draw(&mut self, x: &Tensor) -> Draw {
-        let acts = manual::forward(&self.actor, &self.policy.net.params, x);
-        let out = data(acts.last().expect("output layer"));
+        let outs = self.policy_forward(x);
+        let out = outs.last().expect("output layer");
         let n = self.action;
         let rows = out.len() / (2 * n);
         let mut d = Draw {
@@ -164,7 +160,7 @@ impl SacAgent {
             raw_log_std: Vec::with_capacity(rows * n),
             log_n: Vec::with_capacity(rows),
             log_prob: Vec::with_capacity(rows),
-            acts: Vec::new(),
+            outs: Vec::new(),
         };
         for row in out.chunks(2 * n) {
             let (mut log_n, mut log_det) = (0.0f32, 0.0f32);
@@ -186,19 +182,21 @@ impl SacAgent {
             d.log_n.push(log_n);
             d.log_prob.push(log_n - log_det);
         }
-        d.acts = acts;
+        d.outs = outs;
         d
     }
 
-    fn actions(&self, d: &Draw) -> Tensor {
-        tensor(&d.a, d.log_n.len(), self.action)
+    /// The policy network's layer outputs at inputs `x`.
+    fn policy_forward(&self, x: &Tensor) -> Vec<Buf> {
+        let params = data(&self.policy.net.params);
+        manual::forward(&self.actor_layers, params, data(x), rows(x))
     }
 
     /// The policy's Gaussian at inputs `x`, without gradients: mean and clamped log-std,
     /// each [B, A] row-major.
     pub fn gaussian(&self, x: &Tensor) -> (Vec<f32>, Vec<f32>) {
-        let acts = manual::forward(&self.actor, &self.policy.net.params, x);
-        let out = data(acts.last().expect("output layer"));
+        let outs = self.policy_forward(x);
+        let out = outs.last().expect("output layer");
         let n = self.action;
         let (mut mean, mut log_std) = (
             Vec::with_capacity(out.len() / 2),
@@ -211,18 +209,15 @@ impl SacAgent {
         (mean, log_std)
     }
 
-    /// Both critics (`target` or online) on inputs (x, a): forward passes and values [B].
-    fn twin(&self, target: bool, xa: &Tensor) -> [(Vec<Tensor>, Vec<f32>); 2] {
-        let (nets, params) = if target {
-            (&self.targets, &self.target.params)
+    /// Both critics (`target` or online) on inputs `xa` = (x, a): each layer's outputs,
+    /// the last `[B, 2]` with (Q_0, Q_1) per row.
+    fn twin(&self, target: bool, xa: &[f32], rows: usize) -> Vec<Buf> {
+        let params = data(if target {
+            &self.target.params
         } else {
-            (&self.critics, &self.critic.params)
-        };
-        [0, 1].map(|j| {
-            let acts = manual::forward(&nets[j], params, xa);
-            let q = data(acts.last().expect("output layer")).to_vec();
-            (acts, q)
-        })
+            &self.critic.params
+        });
+        manual::twin_forward(&self.critic_layers, params, xa, rows)
     }
 
     /// The soft value of next inputs under the targets, without gradients:
@@ -236,10 +231,12 @@ impl SacAgent {
             return reference::soft_value(&self.target, x2, &next, w, b.as_ref());
         }
         let d = self.draw(x2);
-        let xa = Tensor::cat(&[x2, &self.actions(&d)], 1);
-        let [(_, q0), (_, q1)] = self.twin(true, &xa);
-        let mut v: Vec<f32> = (0..q0.len())
-            .map(|b| q0[b].min(q1[b]) - w as f32 * d.log_prob[b])
+        let rows = d.log_n.len();
+        let xa = concat(x2, &d.a, self.action);
+        let outs = self.twin(true, &xa, rows);
+        let q = outs.last().expect("output layer");
+        let mut v: Vec<f32> = (0..rows)
+            .map(|b| q[2 * b].min(q[2 * b + 1]) - w as f32 * d.log_prob[b])
             .collect();
         if let Some(b) = bonus {
             let beta = b.weight() as f32;
@@ -266,9 +263,9 @@ impl SacAgent {
 
     /// The gradient of the critic loss of [`Self::update_critic`], the loss and mean Q.
     pub fn critic_gradient(&mut self, x: &Tensor, a: &Tensor, y: &Tensor) -> (Tensor, f64, f64) {
-        let xa = Tensor::cat(&[x, a], 1);
         if self.backend == Backend::Reference {
             let loss = reference::critic_loss(&self.critic, x, a, y);
+            let xa = Tensor::cat(&[x, a], 1);
             let q = self.critic.forward_with(&self.critic.params.detach(), &xa);
             return (
                 reference::gradient(&loss, &self.critic.params),
@@ -279,21 +276,35 @@ impl SacAgent {
         let y = y.contiguous();
         let y = data(&y);
         let rows = y.len();
+        let xa = concat(x, data(a), self.action);
+        let outs = self.twin(false, &xa, rows);
+        let q = outs.last().expect("output layer");
         let (mut loss, mut sum_q) = (0.0f64, 0.0f64);
-        let passes = self.twin(false, &xa);
-        let (grad_nets, grad) = &mut self.critic_grads;
-        for (j, (acts, q)) in passes.into_iter().enumerate() {
-            let mut dq = vec![0.0f32; rows];
-            for b in 0..rows {
-                let e = q[b] - y[b];
-                loss += (e * e) as f64 / rows as f64;
-                sum_q += q[b] as f64;
-                dq[b] = 2.0 * e / rows as f32;
-            }
-            let grad = Some((&grad_nets[j], &mut *grad));
-            manual::backward(&self.critics[j], &acts, tensor(&dq, rows, 1), grad, false);
+        // d/dQ_j of sum_j mean_b (Q_j - y)^2, per row (Q_0, Q_1).
+        let mut dq = Buf::zeros(2 * rows);
+        for (k, q) in q.iter().enumerate() {
+            let e = q - y[k / 2];
+            loss += (e * e) as f64 / rows as f64;
+            sum_q += *q as f64;
+            dq[k] = 2.0 * e / rows as f32;
         }
-        (grad.shallow_clone(), loss, sum_q / (2 * rows) as f64)
+        let params = data(&self.critic.params);
+        let grad = data_mut(&mut self.critic_grad);
+        manual::twin_backward(
+            &self.critic_layers,
+            params,
+            &xa,
+            &outs,
+            dq,
+            rows,
+            Some(grad),
+            false,
+        );
+        (
+            self.critic_grad.shallow_clone(),
+            loss,
+            sum_q / (2 * rows) as f64,
+        )
     }
 
     /// The policy minimizes `mean(w log pi(a~|x) - beta bonus(a~) - min_j Q_j(x, a~))`
@@ -353,38 +364,36 @@ impl SacAgent {
         }
 
         // The critics at (x, a~): d(-min_j Q_j)/da through the critic that is smaller.
-        let xa = Tensor::cat(&[x, &self.actions(&d)], 1);
-        let passes = self.twin(false, &xa);
-        let x_dim = x.size()[1] as usize;
-        let mut da = vec![0.0f32; rows * n];
+        let xa = concat(x, &d.a, n);
+        let outs = self.twin(false, &xa, rows);
+        let q = outs.last().expect("output layer");
+        let mut dq = Buf::zeros(2 * rows);
         let mut sum_q = 0.0f64;
-        for (j, (acts, _)) in passes.iter().enumerate() {
-            let dq: Vec<f32> = (0..rows)
-                .map(|b| {
-                    let chosen = if passes[0].1[b] <= passes[1].1[b] {
-                        0
-                    } else {
-                        1
-                    };
-                    if chosen == j {
-                        sum_q += passes[j].1[b] as f64;
-                        -g
-                    } else {
-                        0.0
-                    }
-                })
-                .collect();
-            let d_in = manual::backward(&self.critics[j], acts, tensor(&dq, rows, 1), None, true)
-                .expect("input gradient");
-            for (b, row) in data(&d_in).chunks(x_dim + n).enumerate() {
-                for i in 0..n {
-                    da[b * n + i] += row[x_dim + i];
-                }
-            }
+        for b in 0..rows {
+            let chosen = if q[2 * b] <= q[2 * b + 1] { 0 } else { 1 };
+            sum_q += q[2 * b + chosen] as f64;
+            dq[2 * b + chosen] = -g;
+        }
+        let params = data(&self.critic.params);
+        let d_in = manual::twin_backward(
+            &self.critic_layers,
+            params,
+            &xa,
+            &outs,
+            dq,
+            rows,
+            None,
+            true,
+        )
+        .expect("input gradient");
+        let x_dim = d_in.len() / rows.max(1) - n;
+        let mut da = vec![0.0f32; rows * n];
+        for (b, row) in d_in.chunks(x_dim + n).enumerate() {
+            da[b * n..(b + 1) * n].copy_from_slice(&row[x_dim..]);
         }
 
         // Back through a = tanh(u), u = mean + std * eps, log std = clamp(raw).
-        let mut d_out = vec![0.0f32; rows * 2 * n];
+        let mut d_out = Buf::zeros(rows * 2 * n);
         let mut sum_logp = 0.0f64;
         for b in 0..rows {
             sum_logp += d.log_prob[b] as f64;
@@ -404,16 +413,20 @@ impl SacAgent {
                 };
             }
         }
-        let (grad_net, grad) = &mut self.actor_grad;
+        let params = data(&self.policy.net.params);
+        let grad = data_mut(&mut self.actor_grad);
         manual::backward(
-            &self.actor,
-            &d.acts,
-            tensor(&d_out, rows, 2 * n),
-            Some((grad_net, grad)),
+            &self.actor_layers,
+            params,
+            data(x),
+            &d.outs,
+            d_out,
+            rows,
+            Some(grad),
             false,
         );
         PolicyGradient {
-            grad: grad.shallow_clone(),
+            grad: self.actor_grad.shallow_clone(),
             loss: (w as f64 * sum_logp - sum_q - bonus_sum) / rows as f64,
             log_prob: sum_logp / rows as f64,
             bonus: term_mean,
@@ -452,6 +465,17 @@ impl SacAgent {
             temperature: self.temperature.value(),
         }
     }
+}
+
+/// The rows of a tensor.
+fn rows(x: &Tensor) -> usize {
+    x.size()[0] as usize
+}
+
+/// The rows (x, a) of inputs `x` and actions `a` (`[B, n]`, row-major).
+fn concat(x: &Tensor, a: &[f32], n: usize) -> Buf {
+    let x_dim = x.size()[1] as usize;
+    Buf::side_by_side(data(x), x_dim, a, n)
 }
 
 /// tanh through one exp (glibc's tanhf is 3x slower); absolute error below 2e-7 (f32 resolves 6e-8 near 1).
