@@ -7,6 +7,7 @@
 //! [`crate::reference`] on the same parameters, drawing the same noise;
 //! `tests/gradients.rs` holds the first to the second.
 
+use crate::elementwise::{exp, log_one_minus_tanh_squared, tanh};
 use crate::manual::{self, data, data_mut, mlp_layers, tensor, twin_layers, Buf, Layer};
 use crate::nets::{gaussian_log_density, GaussianPolicy, TwinCritic};
 use crate::optim::{Adam, Temperature};
@@ -65,6 +66,11 @@ pub struct Bonus {
 pub struct Sampled<'a> {
     pub u: &'a [f32],
     pub log_n: &'a [f32],
+}
+
+/// The policy network's layer outputs at some inputs (see [`SacAgent::policy_pass`]).
+pub struct PolicyPass {
+    outs: Vec<Buf>,
 }
 
 /// The policy's forward pass and its reparameterized sample, kept for the backward pass.
@@ -147,41 +153,48 @@ impl SacAgent {
 
     /// a ~ pi(.|x) reparameterized: u = mean + std * eps, a = tanh(u), with
     /// log pi(a|x) = sum(-eps^2 / 2 - log std - ln(2 pi) / 2) - sum log(1 - tanh(u)^2).
-    fn draw(&mut self, x: &Tensor) -> Draw {
-        let outs = self.policy_forward(x);
+    /// (`pass`: the policy's forward pass at `x` if already made.)
+    fn draw(&mut self, x: &Tensor, pass: Option<PolicyPass>) -> Draw {
+        let outs = pass.map_or_else(|| self.policy_forward(x), |p| p.outs);
         let out = outs.last().expect("output layer");
         let n = self.action;
         let rows = out.len() / (2 * n);
+        let len = rows * n;
+        // The noise first (one sequential stream), then every entry in one flat loop that
+        // vectorizes, then the sums per row.
+        let eps: Vec<f32> = (0..len).map(|_| self.noise.normal() as f32).collect();
+        let (mut mean, mut raw_log_std) = (Vec::with_capacity(len), Vec::with_capacity(len));
+        for row in out.chunks(2 * n) {
+            mean.extend_from_slice(&row[..n]);
+            raw_log_std.extend_from_slice(&row[n..]);
+        }
+        let (mut u, mut a, mut std) = (vec![0.0f32; len], vec![0.0f32; len], vec![0.0f32; len]);
+        let (mut log_n_terms, mut log_det_terms) = (vec![0.0f32; len], vec![0.0f32; len]);
+        for k in 0..len {
+            let log_std = raw_log_std[k].clamp(LOG_STD_MIN, LOG_STD_MAX);
+            std[k] = exp(log_std);
+            u[k] = mean[k] + std[k] * eps[k];
+            a[k] = tanh(u[k]);
+            log_n_terms[k] = gaussian_log_density(eps[k], log_std);
+            log_det_terms[k] = log_one_minus_tanh_squared(u[k], a[k]);
+        }
+        let sums = |t: &[f32]| -> Vec<f32> { t.chunks(n).map(|r| r.iter().sum()).collect() };
+        let log_n = sums(&log_n_terms);
+        let log_prob = log_n
+            .iter()
+            .zip(sums(&log_det_terms))
+            .map(|(l, d)| l - d)
+            .collect();
         let mut d = Draw {
-            eps: Vec::with_capacity(rows * n),
-            u: Vec::with_capacity(rows * n),
-            a: Vec::with_capacity(rows * n),
-            std: Vec::with_capacity(rows * n),
-            raw_log_std: Vec::with_capacity(rows * n),
-            log_n: Vec::with_capacity(rows),
-            log_prob: Vec::with_capacity(rows),
+            eps,
+            u,
+            a,
+            std,
+            raw_log_std,
+            log_n,
+            log_prob,
             outs: Vec::new(),
         };
-        for row in out.chunks(2 * n) {
-            let (mut log_n, mut log_det) = (0.0f32, 0.0f32);
-            for i in 0..n {
-                let raw = row[n + i];
-                let log_std = raw.clamp(LOG_STD_MIN, LOG_STD_MAX);
-                let std = log_std.exp();
-                let eps = self.noise.normal() as f32;
-                let u = row[i] + std * eps;
-                let a = tanh(u);
-                log_n += gaussian_log_density(eps, log_std);
-                log_det += log_one_minus_tanh_squared(u, a);
-                d.eps.push(eps);
-                d.u.push(u);
-                d.a.push(a);
-                d.std.push(std);
-                d.raw_log_std.push(raw);
-            }
-            d.log_n.push(log_n);
-            d.log_prob.push(log_n - log_det);
-        }
         d.outs = outs;
         d
     }
@@ -192,11 +205,24 @@ impl SacAgent {
         manual::forward(&self.actor_layers, params, data(x), rows(x))
     }
 
+    /// The policy's forward pass at inputs `x` with its parameters as they are now: a
+    /// draw ([`Self::soft_target_value`], [`Self::policy_gradient`]) and
+    /// [`Self::gaussian_of`] at the same inputs can share it (for the fast backend).
+    pub fn policy_pass(&self, x: &Tensor) -> PolicyPass {
+        PolicyPass {
+            outs: self.policy_forward(x),
+        }
+    }
+
     /// The policy's Gaussian at inputs `x`, without gradients: mean and clamped log-std,
     /// each [B, A] row-major.
     pub fn gaussian(&self, x: &Tensor) -> (Vec<f32>, Vec<f32>) {
-        let outs = self.policy_forward(x);
-        let out = outs.last().expect("output layer");
+        self.gaussian_of(&self.policy_pass(x))
+    }
+
+    /// [`Self::gaussian`] of a forward pass.
+    pub fn gaussian_of(&self, pass: &PolicyPass) -> (Vec<f32>, Vec<f32>) {
+        let out = pass.outs.last().expect("output layer");
         let n = self.action;
         let (mut mean, mut log_std) = (
             Vec::with_capacity(out.len() / 2),
@@ -222,15 +248,21 @@ impl SacAgent {
 
     /// The soft value of next inputs under the targets, without gradients:
     /// `min_j Qbar_j(x', a') - w log pi(a'|x') + beta bonus(a')` with `a' ~ pi(.|x')`
-    /// (`bonus`: a method's term at the same sample a', EBE-AC's information bonus).
-    pub fn soft_target_value(&mut self, x2: &Tensor, bonus: Option<&dyn PolicyBonus>) -> Tensor {
+    /// (`bonus`: a method's term at the same sample a', EBE-AC's information bonus;
+    /// `pass`: the policy's forward pass at `x2`, if made already).
+    pub fn soft_target_value(
+        &mut self,
+        x2: &Tensor,
+        pass: Option<PolicyPass>,
+        bonus: Option<&dyn PolicyBonus>,
+    ) -> Tensor {
         let w = self.temperature.value();
         if self.backend == Backend::Reference {
             let next = self.policy.sample(x2, &mut self.noise);
             let b = bonus.map(|b| b.reference(&next.u, &next.gaussian_log_prob) * b.weight());
             return reference::soft_value(&self.target, x2, &next, w, b.as_ref());
         }
-        let d = self.draw(x2);
+        let d = self.draw(x2, pass);
         let rows = d.log_n.len();
         let xa = concat(x2, &d.a, self.action);
         let outs = self.twin(true, &xa, rows);
@@ -309,13 +341,15 @@ impl SacAgent {
 
     /// The policy minimizes `mean(w log pi(a~|x) - beta bonus(a~) - min_j Q_j(x, a~))`
     /// with `a~` reparameterized and the critics held fixed (`bonus`: a method's own term,
-    /// EBE-AC's information bonus). Returns (loss, mean log pi, mean bonus).
+    /// EBE-AC's information bonus; `pass`: the policy's forward pass at `x`, if made
+    /// already). Returns (loss, mean log pi, mean bonus).
     pub fn update_policy(
         &mut self,
         x: &Tensor,
+        pass: Option<PolicyPass>,
         bonus: Option<&dyn PolicyBonus>,
     ) -> (f64, f64, f64) {
-        let g = self.policy_gradient(x, bonus);
+        let g = self.policy_gradient(x, pass, bonus);
         self.policy_opt.step(&mut self.policy.net.params, &g.grad);
         (g.loss, g.log_prob, g.bonus)
     }
@@ -325,6 +359,7 @@ impl SacAgent {
     pub fn policy_gradient(
         &mut self,
         x: &Tensor,
+        pass: Option<PolicyPass>,
         bonus: Option<&dyn PolicyBonus>,
     ) -> PolicyGradient {
         let w = self.temperature.value();
@@ -341,7 +376,7 @@ impl SacAgent {
                 bonus: term.as_ref().map_or(0.0, mean),
             };
         }
-        let d = self.draw(x);
+        let d = self.draw(x, pass);
         let (rows, n) = (d.log_n.len(), self.action);
         let w = w as f32;
         let g = 1.0 / rows as f32;
@@ -451,10 +486,10 @@ impl SacAgent {
         not_done: &Tensor,
         x2: &Tensor,
     ) -> SacStats {
-        let v2 = self.soft_target_value(x2, None);
+        let v2 = self.soft_target_value(x2, None, None);
         let y = self.td_target(reward, not_done, &v2);
         let (critic_loss, mean_q) = self.update_critic(x, a, &y);
-        let (actor_loss, log_prob, _) = self.update_policy(x, None);
+        let (actor_loss, log_prob, _) = self.update_policy(x, None, None);
         self.temperature.update(log_prob);
         self.update_target();
         SacStats {
@@ -476,44 +511,4 @@ fn rows(x: &Tensor) -> usize {
 fn concat(x: &Tensor, a: &[f32], n: usize) -> Buf {
     let x_dim = x.size()[1] as usize;
     Buf::side_by_side(data(x), x_dim, a, n)
-}
-
-/// tanh through one exp (glibc's tanhf is 3x slower); absolute error below 2e-7 (f32 resolves 6e-8 near 1).
-fn tanh(u: f32) -> f32 {
-    let e = (2.0 * u.clamp(-15.0, 15.0)).exp();
-    (e - 1.0) / (e + 1.0)
-}
-
-/// log(1 - tanh(u)^2) given a = tanh(u): directly where 1 - a^2 is well resolved in f32
-/// (|u| < 2, 1 - a^2 > 0.07), else the stable 2 (ln 2 - |u| - log1p(e^(-2|u|))) with
-/// log1p by its series (e^(-2|u|) < 0.02: error < 1e-7).
-fn log_one_minus_tanh_squared(u: f32, a: f32) -> f32 {
-    let m = u.abs();
-    if m < 2.0 {
-        ((1.0 - a) * (1.0 + a)).ln()
-    } else {
-        let t = (-2.0 * m).exp();
-        2.0 * (std::f32::consts::LN_2 - m - t * (1.0 - t * (0.5 - t / 3.0)))
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn log_one_minus_tanh_squared_is_accurate_everywhere() {
-        for k in -400..=400 {
-            let u = k as f32 * 0.05;
-            let m = (u as f64).abs();
-            let exact = 2.0 * (std::f64::consts::LN_2 - m - (-2.0 * m).exp().ln_1p());
-            let ours = super::log_one_minus_tanh_squared(u, super::tanh(u)) as f64;
-            assert!(
-                (super::tanh(u) as f64 - (u as f64).tanh()).abs() < 2e-7,
-                "tanh({u})"
-            );
-            assert!(
-                (ours - exact).abs() < 2e-6 * (1.0 + exact.abs()),
-                "u {u}: {ours} vs {exact}"
-            );
-        }
-    }
 }

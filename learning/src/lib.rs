@@ -8,6 +8,7 @@
 
 pub mod agent;
 pub mod batch;
+pub mod elementwise;
 pub mod manual;
 pub mod methods;
 pub mod nets;

@@ -6,8 +6,8 @@
 //! and `tests/gradients.rs` holds them to these functions. To change a loss, change it
 //! here, train with the reference backend, then bring the fast pass along.
 //!
-//! DIAYN's discriminator and pseudo-reward (`methods::diayn`) run on autograd in both
-//! backends: they are their own reference.
+//! DIAYN's discriminator and pseudo-reward are written on autograd in `methods::diayn`
+//! beside their hand-written pass (the reference backend uses the first).
 
 use crate::nets::{gaussian_log_prob, GaussianPolicy, PolicySample, TwinCritic};
 use common::config::MiEstimator;

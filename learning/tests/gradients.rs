@@ -7,7 +7,7 @@ use common::config::{AlgoConfig, Backend, Config, Method, MiEstimator, NetworkCo
 use common::{Rng, Transition};
 use learning::agent::{Bonus, PolicyBonus, SacAgent, Sampled};
 use learning::batch::{Batch, Dims};
-use learning::methods::{self, ebe_ac::information};
+use learning::methods::{self, diayn::Skills, ebe_ac::information};
 use learning::optim::Temperature;
 use tch::Tensor;
 
@@ -52,7 +52,7 @@ impl PolicyBonus for Info<'_> {
         0.7
     }
     fn fast(&self, s: Sampled) -> Bonus {
-        information(self.pi_s, self.estimator, 0.1, self.x_s, s)
+        information(&self.pi_s.gaussian(self.x_s), self.estimator, 0.1, s)
     }
     fn reference(&self, u: &Tensor, log_n: &Tensor) -> Tensor {
         learning::reference::information(&self.pi_s.policy, self.estimator, 0.1, self.x_s, u, log_n)
@@ -97,8 +97,8 @@ fn policy_gradient_matches_the_reference_with_and_without_a_bonus() {
         });
         let bonus = info.as_ref().map(|b| b as &dyn PolicyBonus);
         let (got, want) = (
-            fast.policy_gradient(&x, bonus),
-            reference.policy_gradient(&x, bonus),
+            fast.policy_gradient(&x, None, bonus),
+            reference.policy_gradient(&x, None, bonus),
         );
         let what = format!("policy gradient, bonus {estimator:?}");
         for (a, b) in [
@@ -130,9 +130,9 @@ fn soft_target_value_matches_the_reference() {
             agent(vec![16], Backend::Fast),
             agent(vec![16], Backend::Reference),
         );
-        let want = reference.soft_target_value(&x2, bonus);
+        let want = reference.soft_target_value(&x2, None, bonus);
         close(
-            &fast.soft_target_value(&x2, bonus),
+            &fast.soft_target_value(&x2, None, bonus),
             &want,
             1e-4,
             "soft value",
@@ -211,4 +211,34 @@ fn every_method_trains_the_same_in_both_backends() {
             assert!(err < 1e-3, "{method:?}: policy weights apart by {err}");
         }
     }
+}
+
+#[test]
+fn discriminator_gradient_and_pseudo_reward_match_the_reference() {
+    let mut cfg = Config::default();
+    cfg.network.discriminator_hidden = vec![16, 8];
+    // A narrow clamp, so that some log-stds are clamped (no gradient there).
+    (cfg.diayn.log_std_min, cfg.diayn.log_std_max) = (-0.05, 0.05);
+    let d = Dims {
+        state: 6,
+        z: 3,
+        action: 2,
+        skill: cfg.diayn.skill_dim,
+    };
+    let [mut fast, mut reference] = [Backend::Fast, Backend::Reference].map(|backend| {
+        cfg.algo.backend = backend;
+        Skills::new(&cfg, d, &mut Rng::new(8))
+    });
+    let ts = batch(&mut Rng::new(9));
+    let b = Batch::new(&ts, &d, 0.99);
+    close(
+        &fast.pseudo_reward(&b),
+        &reference.pseudo_reward(&b),
+        1e-5,
+        "pseudo-reward",
+    );
+    let ((got, loss), (want, want_loss)) = (fast.gradient(&b), reference.gradient(&b));
+    assert!((loss - want_loss).abs() < 1e-5 * want_loss.abs().max(1.0));
+    assert!(want.abs().max().double_value(&[]) > 0.0);
+    close(&got, &want, 1e-4, "discriminator gradient");
 }

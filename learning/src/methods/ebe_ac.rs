@@ -9,11 +9,13 @@
 //! i = log pi_z - log pi_s. The tanh corrections of both log-densities are the same
 //! function of the pre-squash sample u, so i is computed from the Gaussian parts at u.
 //!
-//! One gradient step, on one batch for all parts:
-//!   1. SAC step of Q_s, pi_s, w_s.
-//!   2. Q_z: y = r + gamma (1 - d) (min_j Qbar_z^j(s', z', a') + beta i(s', a') - w_z log pi_z(a' | s', z')), a' ~ pi_z
-//!   3. pi_z: min  w_z log pi_z(a~) - beta i(s, a~) - min_j Q_z^j(s, z, a~)
-//!   4. w_z toward H(pi_z) >= -|A| (if "auto"; a fixed w_z = 0 is the D.5 ablation).
+//! One gradient step, on one batch for all parts, every part reading pi_s as it stands
+//! at the start of the step (so pi_s's forward passes at s' and s serve its own step and
+//! the bonus of pi_z's):
+//!   1. Q_z: y = r + gamma (1 - d) (min_j Qbar_z^j(s', z', a') + beta i(s', a') - w_z log pi_z(a' | s', z')), a' ~ pi_z
+//!   2. pi_z: min  w_z log pi_z(a~) - beta i(s, a~) - min_j Q_z^j(s, z, a~)
+//!   3. w_z toward H(pi_z) >= -|A| (if "auto"; a fixed w_z = 0 is the D.5 ablation).
+//!   4. SAC step of Q_s, pi_s, w_s.
 //!   5. With DIAYN: r += lambda_D r_D for both agents, and a discriminator step.
 //!   6. Polyak averaging of both target critics.
 
@@ -21,6 +23,7 @@ use super::diayn::Skills;
 use super::{agent_state, export, load_agent, temperature, Learner, PolicyWeights, Stats};
 use crate::agent::{Bonus, PolicyBonus, SacAgent, Sampled};
 use crate::batch::{input, Batch, Dims};
+use crate::elementwise::{exp, ln};
 use crate::nets::gaussian_log_density;
 use common::config::{Config, MiEstimator, Schedule, TemperatureSetting};
 use common::Rng;
@@ -67,64 +70,66 @@ impl EbeAc {
 }
 
 /// The information bonus i at pre-squash samples `u` of pi_z (with log N_z(u) = `log_n_z`),
-/// pi_s taken at its inputs `x_s` with its parameters held fixed; with the derivatives
-/// of i in u and in log N_z, which carry the gradient into pi_z only:
+/// pi_s's Gaussian (mean, log-std, of [`SacAgent::gaussian`]) taken at the same rows and
+/// held fixed; with the derivatives of i in u and in log N_z, which carry the gradient
+/// into pi_z only:
 ///   mixture: i = log N_z - logsumexp(log(1-eps) + log N_s(u), log eps + log N_z)
 ///            di/dlog N_z = p_s,  di/du = p_s (u - mu_s) / sigma_s^2,
 ///            p_s = (1-eps) N_s / ((1-eps) N_s + eps N_z), the posterior of "pi_s acted";
 ///   kl:      i = log N_z - log N_s,  di/dlog N_z = 1,  di/du = (u - mu_s) / sigma_s^2.
 /// (The tanh corrections of both densities are the same function of u and cancel.)
 pub fn information(
-    pi_s: &SacAgent,
+    (mean, log_std): &(Vec<f32>, Vec<f32>),
     estimator: MiEstimator,
     eps: f64,
-    x_s: &Tensor,
     s: Sampled,
 ) -> Bonus {
-    let (mean, log_std) = pi_s.gaussian(x_s);
     let rows = s.log_n.len();
-    let n = s.u.len() / rows.max(1);
+    let len = s.u.len();
+    let n = len / rows.max(1);
     let (log_keep, log_eps) = ((1.0 - eps).ln() as f32, eps.ln() as f32);
+    // Per entry (one flat loop that vectorizes): (u - mu_s) / sigma_s^2 and log N_s's term.
+    let (mut scaled, mut terms) = (vec![0.0f32; len], vec![0.0f32; len]);
+    for k in 0..len {
+        let inv_std = exp(-log_std[k]);
+        let z = (s.u[k] - mean[k]) * inv_std;
+        scaled[k] = z * inv_std;
+        terms[k] = gaussian_log_density(z, log_std[k]);
+    }
     let mut b = Bonus {
         value: Vec::with_capacity(rows),
-        d_u: Vec::with_capacity(rows * n),
+        d_u: Vec::with_capacity(len),
         d_log_n: Vec::with_capacity(rows),
     };
-    for r in 0..rows {
-        let k = r * n..(r + 1) * n;
-        let mut log_n_s = 0.0f32;
-        for i in k.clone() {
-            let z = (s.u[i] - mean[i]) * (-log_std[i]).exp();
-            log_n_s += gaussian_log_density(z, log_std[i]);
-        }
+    for (r, row_terms) in terms.chunks(n).enumerate() {
+        let log_n_s: f32 = row_terms.iter().sum();
         let log_n_z = s.log_n[r];
         let (weight, value) = match estimator {
             MiEstimator::Kl => (1.0, log_n_z - log_n_s),
             MiEstimator::Mixture => {
                 let (a, z) = (log_keep + log_n_s, log_eps + log_n_z);
                 let top = a.max(z);
-                let lse = top + ((a - top).exp() + (z - top).exp()).ln();
-                ((a - lse).exp(), log_n_z - lse)
+                let lse = top + ln(exp(a - top) + exp(z - top));
+                (exp(a - lse), log_n_z - lse)
             }
         };
         b.value.push(value);
         b.d_log_n.push(weight);
-        for i in k {
-            b.d_u
-                .push(weight * (s.u[i] - mean[i]) * (-2.0 * log_std[i]).exp());
-        }
+        b.d_u
+            .extend(scaled[r * n..(r + 1) * n].iter().map(|v| weight * v));
     }
     b
 }
 
 /// EBE-AC's information bonus i(s, a) as pi_z's [`PolicyBonus`]: pi_s at inputs `x_s`
-/// (of the same batch rows), weighted by beta.
+/// (of the same batch rows; its Gaussian there `gaussian`), weighted by beta.
 struct Information<'a> {
     pi_s: &'a SacAgent,
     estimator: MiEstimator,
     eps: f64,
     beta: f64,
     x_s: &'a Tensor,
+    gaussian: &'a (Vec<f32>, Vec<f32>),
 }
 
 impl PolicyBonus for Information<'_> {
@@ -133,7 +138,7 @@ impl PolicyBonus for Information<'_> {
     }
 
     fn fast(&self, s: Sampled) -> Bonus {
-        information(self.pi_s, self.estimator, self.eps, self.x_s, s)
+        information(self.gaussian, self.estimator, self.eps, s)
     }
 
     fn reference(&self, u: &Tensor, log_n: &Tensor) -> Tensor {
@@ -172,33 +177,41 @@ impl Learner for EbeAc {
             _ => b.reward.shallow_clone(),
         };
 
-        // 1. SAC step of Q_s, pi_s, w_s.
-        let v2_s = self.pi_s.soft_target_value(&x_s2, None);
-        let y_s = self.pi_s.td_target(&reward, &b.not_done, &v2_s);
-        let (critic_loss, mean_q) = self.pi_s.update_critic(&x_s, &b.a, &y_s);
-        let (actor_loss, log_prob, _) = self.pi_s.update_policy(&x_s, None);
-        self.pi_s.temperature.update(log_prob);
-
-        // 2. Q_z with the information bonus in its soft value:
-        //    v_z(s') = min_j Qbar_z^j(s', z', a') + beta i(s', a') - w_z log pi_z(a'|s', z').
-        let (next, now) = [&x_s2, &x_s]
-            .map(|x_s| Information {
+        // pi_s as it stands: its forward passes at s' and s, for the bonus and its own step.
+        let (pass_s2, pass_s) = (self.pi_s.policy_pass(&x_s2), self.pi_s.policy_pass(&x_s));
+        let (gaussian_s2, gaussian_s) = (
+            self.pi_s.gaussian_of(&pass_s2),
+            self.pi_s.gaussian_of(&pass_s),
+        );
+        let (next, now) = [(&x_s2, &gaussian_s2), (&x_s, &gaussian_s)]
+            .map(|(x_s, gaussian)| Information {
                 pi_s: &self.pi_s,
                 estimator: self.estimator,
                 eps: self.eps_now,
                 beta: self.beta,
                 x_s,
+                gaussian,
             })
             .into();
-        let v2_z = self.pi_z.soft_target_value(&x_z2, Some(&next));
+
+        // 1. Q_z with the information bonus in its soft value:
+        //    v_z(s') = min_j Qbar_z^j(s', z', a') + beta i(s', a') - w_z log pi_z(a'|s', z').
+        let v2_z = self.pi_z.soft_target_value(&x_z2, None, Some(&next));
         let y_z = self.pi_z.td_target(&reward, &b.not_done, &v2_z);
         let (critic_z_loss, mean_q_z) = self.pi_z.update_critic(&x_z, &b.a, &y_z);
 
-        // 3. pi_z maximizes Q_z + beta i - w_z log pi_z.
-        let (actor_z_loss, log_prob_z, mi) = self.pi_z.update_policy(&x_z, Some(&now));
+        // 2. pi_z maximizes Q_z + beta i - w_z log pi_z.
+        let (actor_z_loss, log_prob_z, mi) = self.pi_z.update_policy(&x_z, None, Some(&now));
 
-        // 4. w_z.
+        // 3. w_z.
         self.pi_z.temperature.update(log_prob_z);
+
+        // 4. SAC step of Q_s, pi_s, w_s, on the passes made above.
+        let v2_s = self.pi_s.soft_target_value(&x_s2, Some(pass_s2), None);
+        let y_s = self.pi_s.td_target(&reward, &b.not_done, &v2_s);
+        let (critic_loss, mean_q) = self.pi_s.update_critic(&x_s, &b.a, &y_s);
+        let (actor_loss, log_prob, _) = self.pi_s.update_policy(&x_s, Some(pass_s), None);
+        self.pi_s.temperature.update(log_prob);
 
         // 5. (second half) The discriminator.
         let disc_loss = self.skills.as_mut().map(|sk| sk.update(b));
@@ -287,10 +300,9 @@ mod tests {
             let u = random(&mut rng, 512 * 2, 5.0);
             let log_n = random(&mut rng, 512, 20.0);
             let i = information(
-                &e.pi_s,
+                &e.pi_s.gaussian(&x_s),
                 MiEstimator::Mixture,
                 eps,
-                &x_s,
                 Sampled {
                     u: &u,
                     log_n: &log_n,
@@ -319,8 +331,9 @@ mod tests {
             let x_s = Tensor::from_slice(&random(&mut rng, 8 * 6, 1.0)).view([8, 6]);
             let u = random(&mut rng, 16, 1.0);
             let log_n = random(&mut rng, 8, 1.0);
+            let gaussian = e.pi_s.gaussian(&x_s);
             let at = |u: &[f32], l: &[f32]| {
-                information(&e.pi_s, estimator, 0.1, &x_s, Sampled { u, log_n: l })
+                information(&gaussian, estimator, 0.1, Sampled { u, log_n: l })
             };
             let base = at(&u, &log_n);
             let h = 1e-2f32;
@@ -358,14 +371,16 @@ mod tests {
             e.pi_s.policy.net.params.copy(),
             e.pi_z.policy.net.params.copy(),
         );
+        let gaussian = e.pi_s.gaussian(&x_s);
         let bonus = Information {
             pi_s: &e.pi_s,
             estimator: MiEstimator::Mixture,
             eps: 0.1,
             beta: 1.0,
             x_s: &x_s,
+            gaussian: &gaussian,
         };
-        e.pi_z.update_policy(&x_z, Some(&bonus));
+        e.pi_z.update_policy(&x_z, None, Some(&bonus));
         assert!(
             e.pi_s.policy.net.params.equal(&before_s),
             "pi_s untouched by pi_z's bonus"
