@@ -2,15 +2,26 @@
 # The learner's update benchmark side by side with its anchor, in the same run:
 # `learner bench-update` (tch, 1 thread, batch 256, Pick-and-Lift shapes) for SAC, EBE-AC
 # and DIAYN, and deploy/pytorch_sac_update.py (PyTorch eager, same shapes, same
-# torch 2.13.0). Prints one JSON object: times and the ratios ours / PyTorch.
+# torch 2.13.0). Each of the four runs --repeat times (default 5), interleaved, so that a
+# busy moment hits all alike; prints one JSON object: the median times, the ratios of
+# the medians, and every run.
 #
 # The reference needs the full torch wheel (its Python package imports cuDNN and the rest),
 # so a second venv is created under $EBE_CACHE on first use (~4.7 GB, ~2 min).
-# Usage: deploy/bench-update.sh [--steps N]
+# Usage: deploy/bench-update.sh [--steps N] [--repeat R]
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 steps=1000
-[[ ${1:-} == --steps ]] && steps=${2:?--steps needs a number}
+repeat=5
+while [ $# -gt 0 ]; do
+  case $1 in
+    --steps) steps=${2:?--steps needs a number}; shift 2 ;;
+    --repeat) repeat=${2:?--repeat needs a number}; shift 2 ;;
+    *) echo "bench-update.sh: unknown argument $1 (expected --steps N or --repeat R)" >&2; exit 2 ;;
+  esac
+done
+[[ $steps =~ ^[1-9][0-9]*$ ]] || { echo "bench-update.sh: --steps: expected a positive integer, got $steps" >&2; exit 2; }
+[[ $repeat =~ ^[1-9][0-9]*$ ]] || { echo "bench-update.sh: --repeat: expected a positive integer, got $repeat" >&2; exit 2; }
 cache=${EBE_CACHE:-$HOME/.cache/ebe-ac}
 full=$cache/torch-full-2.13.0
 anchor=$root/deploy/pytorch_sac_update.py
@@ -25,23 +36,30 @@ if [ ! -f "$full/.complete" ]; then
 fi
 
 learner=$root/target/release/learner
-ours_sac=$("$learner" bench-update --method sac --steps "$steps" --json)
-pytorch=$("$full/bin/python" "$anchor" --steps "$steps" --threads 1 --json)
-ours_ebe=$("$learner" bench-update --method ebe_ac --steps "$steps" --json)
-ours_diayn=$("$learner" bench-update --method diayn --steps "$steps" --json)
-python3 - "$ours_sac" "$pytorch" "$ours_ebe" "$ours_diayn" <<'PY'
-import json, sys
-sac, pt, ebe, diayn = (json.loads(a) for a in sys.argv[1:])
+runs=()
+for _ in $(seq "$repeat"); do
+  runs+=("$("$learner" bench-update --method sac --steps "$steps" --json)")
+  runs+=("$("$full/bin/python" "$anchor" --steps "$steps" --threads 1 --json)")
+  runs+=("$("$learner" bench-update --method ebe_ac --steps "$steps" --json)")
+  runs+=("$("$learner" bench-update --method diayn --steps "$steps" --json)")
+done
+python3 - "${runs[@]}" <<'PY'
+import json, statistics, sys
+runs = [json.loads(a) for a in sys.argv[1:]]
+names = ["ours_sac", "pytorch", "ours_ebe_ac", "ours_diayn"]
+each = {n: runs[i::4] for i, n in enumerate(names)}
+us = {n: statistics.median(r["us_per_step"] for r in each[n]) for n in names}
 out = {
-    "pytorch_sac_us": pt["us_per_step"],
-    "ours_sac_us": sac["us_per_step"],
-    "ours_ebe_ac_us": ebe["us_per_step"],
-    "ours_diayn_us": diayn["us_per_step"],
-    "ratio_sac_vs_pytorch": sac["us_per_step"] / pt["us_per_step"],
-    "speedup_sac_vs_pytorch": pt["us_per_step"] / sac["us_per_step"],
-    "ratio_ebe_ac_vs_our_sac": ebe["us_per_step"] / sac["us_per_step"],
-    "ratio_diayn_vs_our_sac": diayn["us_per_step"] / sac["us_per_step"],
-    "runs": {"ours_sac": sac, "pytorch": pt, "ours_ebe_ac": ebe, "ours_diayn": diayn},
+    "repeat": len(each["ours_sac"]),
+    "pytorch_sac_us": us["pytorch"],
+    "ours_sac_us": us["ours_sac"],
+    "ours_ebe_ac_us": us["ours_ebe_ac"],
+    "ours_diayn_us": us["ours_diayn"],
+    "ratio_sac_vs_pytorch": us["ours_sac"] / us["pytorch"],
+    "speedup_sac_vs_pytorch": us["pytorch"] / us["ours_sac"],
+    "ratio_ebe_ac_vs_our_sac": us["ours_ebe_ac"] / us["ours_sac"],
+    "ratio_diayn_vs_our_sac": us["ours_diayn"] / us["ours_sac"],
+    "runs": each,
 }
 print(json.dumps(out))
 PY

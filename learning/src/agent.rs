@@ -7,7 +7,7 @@
 //! [`crate::reference`] on the same parameters, drawing the same noise;
 //! `tests/gradients.rs` holds the first to the second.
 
-use crate::elementwise::{exp, log_one_minus_tanh_squared, tanh};
+use crate::elementwise::{exp, log_one_minus_tanh_squared, standard_normals, tanh};
 use crate::manual::{self, data, data_mut, mlp_layers, tensor, twin_layers, Buf, Layer};
 use crate::nets::{gaussian_log_density, GaussianPolicy, TwinCritic};
 use crate::optim::{Adam, Temperature};
@@ -162,7 +162,7 @@ impl SacAgent {
         let len = rows * n;
         // The noise first (one sequential stream), then every entry in one flat loop that
         // vectorizes, then the sums per row.
-        let eps: Vec<f32> = (0..len).map(|_| self.noise.normal() as f32).collect();
+        let eps = standard_normals(&mut self.noise, len);
         let (mut mean, mut raw_log_std) = (Vec::with_capacity(len), Vec::with_capacity(len));
         for row in out.chunks(2 * n) {
             mean.extend_from_slice(&row[..n]);

@@ -4,6 +4,7 @@
 //! are calls the compiler cannot vectorize; they were a tenth of an EBE-AC step.
 //! Accuracy: about 1 ulp in the ranges the tests below cover.
 
+use common::Rng;
 use std::f32::consts::{LN_2, LOG2_E};
 
 /// e^x (Cephes' `expf`): 2^n e^r with n = round(x / ln 2) and |r| <= ln(2) / 2, e^r by its
@@ -75,6 +76,32 @@ pub fn log_one_minus_tanh_squared(u: f32, a: f32) -> f32 {
     }
 }
 
+/// `n` standard normal draws from `rng`: Marsaglia's polar method in f32, the sequential
+/// part (uniform pairs in the unit disc, by rejection) first, then the vectorizable one
+/// (`sqrt(-2 ln r^2 / r^2)` per pair). The policies' sampling noise in both backends.
+pub fn standard_normals(rng: &mut Rng, n: usize) -> Vec<f32> {
+    let pairs = n.div_ceil(2);
+    let mut out = Vec::with_capacity(2 * pairs);
+    let mut r2 = Vec::with_capacity(pairs);
+    // 24 random bits per coordinate, as a float in [-1, 1).
+    let coordinate = |bits: u64| (bits >> 40) as f32 * (2.0 / (1u64 << 24) as f32) - 1.0;
+    while r2.len() < pairs {
+        let (x, y) = (coordinate(rng.next_u64()), coordinate(rng.next_u64()));
+        let r = x * x + y * y;
+        if r > 0.0 && r < 1.0 {
+            out.extend([x, y]);
+            r2.push(r);
+        }
+    }
+    for (xy, r) in out.chunks_exact_mut(2).zip(&r2) {
+        let f = (-2.0 * ln(*r) / r).sqrt();
+        xy[0] *= f;
+        xy[1] *= f;
+    }
+    out.truncate(n);
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -124,5 +151,20 @@ mod tests {
                 "u {u}: {ours} vs {exact}"
             );
         }
+    }
+
+    #[test]
+    fn standard_normals_have_the_moments_of_n01_and_repeat_from_a_seed() {
+        let v = standard_normals(&mut Rng::new(4), 200_001);
+        assert_eq!(v.len(), 200_001);
+        let n = v.len() as f64;
+        let mean = v.iter().map(|&x| x as f64).sum::<f64>() / n;
+        let var = v.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / n;
+        let kurt = v.iter().map(|&x| (x as f64 - mean).powi(4)).sum::<f64>() / n / var.powi(2);
+        let beyond2 = v.iter().filter(|x| x.abs() > 2.0).count() as f64 / n;
+        assert!(mean.abs() < 0.01 && (var - 1.0).abs() < 0.01, "{mean} {var}");
+        assert!((kurt - 3.0).abs() < 0.05, "kurtosis {kurt}");
+        assert!((beyond2 - 0.0455).abs() < 0.002, "P(|x| > 2) {beyond2}");
+        assert_eq!(v[..10], standard_normals(&mut Rng::new(4), 10)[..]);
     }
 }

@@ -91,10 +91,11 @@ pub struct PolicySample {
     pub gaussian_log_prob: Tensor,
 }
 
-/// A tensor of standard normal draws from `rng`.
+/// A tensor of standard normal draws from `rng` (the draws of
+/// [`crate::elementwise::standard_normals`], as the fast passes take them).
 pub fn standard_normal(rng: &mut Rng, shape: &[i64]) -> Tensor {
     let n: i64 = shape.iter().product();
-    let v: Vec<f32> = (0..n).map(|_| rng.normal() as f32).collect();
+    let v = crate::elementwise::standard_normals(rng, n as usize);
     Tensor::from_slice(&v).view(shape)
 }
 
