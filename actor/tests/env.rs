@@ -219,8 +219,19 @@ fn released_cube_falls_and_rests_on_the_table() {
 
 #[test]
 fn a_grasp_holds_the_cube() {
-    // The expert grasps and lifts; then it keeps the gripper still for 2 s.
-    let mut e = env(Ur3Task::PickAndLift);
+    // At the default 4 solver iterations and at 3 (the faster setting of
+    // docs/measurements.md: 2.3 mm in 2 s against 1.1; at 2 the cube slides 5 mm).
+    for solver_iterations in [4, 3] {
+        let cfg = EnvConfig {
+            solver_iterations,
+            ..EnvConfig::default()
+        };
+        grasp_holds(Ur3Env::new(Ur3Task::PickAndLift, cfg));
+    }
+}
+
+/// The expert grasps and lifts; then it keeps the gripper still for 2 s.
+fn grasp_holds(mut e: Ur3Env) {
     let mut l = Layout::sample(Ur3Task::PickAndLift, &mut Rng::new(8));
     l.target = [0.3, 0.3, 0.5]; // out of reach: the expert lifts and keeps carrying
     let mut obs = e.reset_to(l);

@@ -162,7 +162,10 @@ mod tests {
         let var = v.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / n;
         let kurt = v.iter().map(|&x| (x as f64 - mean).powi(4)).sum::<f64>() / n / var.powi(2);
         let beyond2 = v.iter().filter(|x| x.abs() > 2.0).count() as f64 / n;
-        assert!(mean.abs() < 0.01 && (var - 1.0).abs() < 0.01, "{mean} {var}");
+        assert!(
+            mean.abs() < 0.01 && (var - 1.0).abs() < 0.01,
+            "{mean} {var}"
+        );
         assert!((kurt - 3.0).abs() < 0.05, "kurtosis {kurt}");
         assert!((beyond2 - 0.0455).abs() < 0.002, "P(|x| > 2) {beyond2}");
         assert_eq!(v[..10], standard_normals(&mut Rng::new(4), 10)[..]);
