@@ -202,6 +202,12 @@ pub struct Summary {
     /// The area under the evaluation success curve over env steps, as a fraction of the
     /// run's length (the curve starts at 0 success at 0 steps).
     pub success_auc: f64,
+    /// Over the training episodes that end in the last 10 % of the run's env steps: the
+    /// mean paper return per episode, and the grasping and moving terms per env step (the
+    /// task's moving terms summed: Drag has two).
+    pub last_paper_return: f64,
+    pub last_grasping_per_step: f64,
+    pub last_moving_per_step: f64,
 }
 
 /// The summary figures of `run`.
@@ -214,8 +220,27 @@ pub fn summarize(run: &RunData) -> Summary {
         auc += (p.0 - prev.0) * (p.1 + prev.1) / 2.0;
         prev = p;
     }
+    let end = run.env_steps();
+    let value = |r: &Row, k: &str| r.get(k).and_then(|v| v.parse::<f64>().ok());
+    let last: Vec<&Row> = run
+        .episodes
+        .iter()
+        .filter(|r| value(r, "env_steps").is_some_and(|s| s > 0.9 * end))
+        .collect();
+    let total = |f: &dyn Fn(&Row) -> f64| last.iter().map(|r| f(r)).sum::<f64>();
+    let steps = total(&|r| value(r, "length").unwrap_or(0.0));
+    let moving = |r: &Row| -> f64 {
+        r.iter()
+            .filter(|(k, _)| k.starts_with("moving"))
+            .filter_map(|(_, v)| v.parse::<f64>().ok())
+            .sum()
+    };
     Summary {
-        env_steps: run.env_steps(),
+        last_paper_return: total(&|r| value(r, "paper_return").unwrap_or(f64::NAN))
+            / last.len() as f64,
+        last_grasping_per_step: total(&|r| value(r, "grasping").unwrap_or(0.0)) / steps,
+        last_moving_per_step: total(&moving) / steps,
+        env_steps: end,
         final_eval_success: success.last().map_or(0.0, |p| p.1),
         final_eval_return: ret.last().map_or(f64::NAN, |p| p.1),
         steps_to_half_success: success.iter().find(|p| p.1 >= 0.5).map(|p| p.0),
@@ -293,6 +318,28 @@ mod tests {
             summarize(&run(&[], &[(100.0, 0.2)])).steps_to_half_success,
             None
         );
+        // The last 10 % of 1,000 env steps: the episodes ending after 900.
+        let mut r = run(&[], &[]);
+        r.episodes = [(500.0, 9.0), (950.0, 1.0), (1000.0, 3.0)]
+            .iter()
+            .map(|&(steps, grasping)| {
+                [
+                    ("env_steps", steps),
+                    ("length", 50.0),
+                    ("paper_return", grasping * 10.0),
+                    ("grasping", grasping),
+                    ("moving_stick_cube", 1.0),
+                    ("moving_cube_target", 2.0),
+                ]
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect()
+            })
+            .collect();
+        let s = summarize(&r);
+        assert_eq!(s.last_paper_return, 20.0);
+        assert_eq!(s.last_grasping_per_step, 4.0 / 100.0);
+        assert_eq!(s.last_moving_per_step, 6.0 / 100.0);
         let (m, sd) = mean_std(&[1.0, 3.0]);
         assert_eq!((m, sd), (2.0, 1.0));
     }

@@ -364,7 +364,7 @@ struct RunRow {
 /// seeds) and the charts of each task; returns the Markdown's path.
 fn report(jobs: &[Job], out: &Path, episodes: u32) -> anyhow::Result<PathBuf> {
     let mut csv = String::from(
-        "config,method,task,seed,env_steps,wall_s,heldout_success,heldout_return,final_eval_success,steps_to_half_success,success_auc\n",
+        "config,method,task,seed,env_steps,wall_s,heldout_success,heldout_return,final_eval_success,steps_to_half_success,success_auc,paper_return_last10,grasping_per_step_last10,moving_per_step_last10\n",
     );
     let mut md = format!(
         "| config | method | runs | held-out success ({episodes} episodes) | per seed | env steps to eval success >= 0.5 | success AUC | held-out return | wall min per run |\n|---|---|---|---|---|---|---|---|---|\n"
@@ -379,7 +379,7 @@ fn report(jobs: &[Job], out: &Path, episodes: u32) -> anyhow::Result<PathBuf> {
             let e = held_out_eval(j, episodes)?;
             let wall = wall_seconds(&j.dir);
             csv.push_str(&format!(
-                "{label},{},{},{},{},{wall:.0},{:.4},{:.3},{:.4},{},{:.4}\n",
+                "{label},{},{},{},{},{wall:.0},{:.4},{:.3},{:.4},{},{:.4},{:.3},{:.5},{:.5}\n",
                 results::method_label(&j.resolved),
                 j.resolved.run.task.name(),
                 j.seed,
@@ -389,7 +389,10 @@ fn report(jobs: &[Job], out: &Path, episodes: u32) -> anyhow::Result<PathBuf> {
                 s.final_eval_success,
                 s.steps_to_half_success
                     .map_or(String::new(), |v| format!("{v}")),
-                s.success_auc
+                s.success_auc,
+                s.last_paper_return,
+                s.last_grasping_per_step,
+                s.last_moving_per_step
             ));
             rows.push(RunRow {
                 seed: j.seed,

@@ -185,7 +185,8 @@ impl SacAgent {
             .zip(sums(&log_det_terms))
             .map(|(l, d)| l - d)
             .collect();
-        let mut d = Draw {
+        Draw {
+            outs,
             eps,
             u,
             a,
@@ -193,10 +194,7 @@ impl SacAgent {
             raw_log_std,
             log_n,
             log_prob,
-            outs: Vec::new(),
-        };
-        d.outs = outs;
-        d
+        }
     }
 
     /// The policy network's layer outputs at inputs `x`.
