@@ -185,11 +185,19 @@ fn short(v: f64) -> String {
     }
 }
 
+/// A horizontal line across a panel, with its label (Fig. 9's reward ranges).
+type Mark = (f64, &'static str);
+
+/// The paper's Pick-and-Drag reward ranges (Fig. 9): range 2 above -100, range 3 above 0,
+/// in the paper's reward.
+const DRAG_RANGES: &[Mark] = &[(-100.0, "range 2: > -100"), (0.0, "range 3: > 0")];
+
 fn panel(
     area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
     title: &str,
     x_axis: XAxis,
     curves: &[Curve],
+    marks: &[Mark],
 ) -> anyhow::Result<()> {
     let x_max = curves
         .iter()
@@ -208,6 +216,9 @@ fn panel(
     } else {
         (0.0, 1.0)
     };
+    let (lo, hi) = marks
+        .iter()
+        .fold((lo, hi), |(lo, hi), m| (lo.min(m.0), hi.max(m.0)));
     let pad = 0.05 * (hi - lo);
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 20))
@@ -234,6 +245,20 @@ fn panel(
             c.x.iter().copied().zip(c.mean.iter().copied()),
             color.stroke_width(2),
         ))?;
+    }
+    for &(y, label) in marks {
+        let grey = BLACK.mix(0.6);
+        chart.draw_series(DashedLineSeries::new(
+            [(0.0, y), (x_max, y)],
+            6,
+            4,
+            grey.stroke_width(1),
+        ))?;
+        chart.draw_series(std::iter::once(Text::new(
+            label,
+            (0.01 * x_max, y + 0.02 * (hi - lo)),
+            ("sans-serif", 14).into_font().color(&grey),
+        )))?;
     }
     Ok(())
 }
@@ -300,7 +325,7 @@ fn chart(
     title: &str,
     x: XAxis,
     labels: &[String],
-    panels: &[(&str, Vec<Curve>)],
+    panels: &[(&str, Vec<Curve>, &[Mark])],
 ) -> anyhow::Result<()> {
     let height = 500 + legend_height(labels.len());
     let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
@@ -308,8 +333,8 @@ fn chart(
     let root = root.titled(title, ("sans-serif", 22))?;
     let (plots, key) = root.split_vertically(height - 30 - legend_height(labels.len()));
     let parts = plots.split_evenly((1, panels.len()));
-    for ((name, curves), area) in panels.iter().zip(parts.iter()) {
-        panel(area, name, x, curves)?;
+    for ((name, curves, marks), area) in panels.iter().zip(parts.iter()) {
+        panel(area, name, x, curves, marks)?;
     }
     legend(&key, labels)?;
     root.present()?;
@@ -320,7 +345,8 @@ fn chart(
 /// `curves.png`, the deterministic evaluation's success rate (`eval.csv`), the training
 /// episodes' success rate and their return in the paper's reward; `terms.png`, episode
 /// length, the reaching / grasping / moving rewards per episode and the closest approach
-/// to the object. Runs of one config (everything but the seed) are one curve: the mean
+/// to the object; on Pick-and-Drag the return panel marks the paper's ranges (Fig. 9).
+/// Runs of one config (everything but the seed) are one curve: the mean
 /// over its runs with a band of +- one standard deviation; the label names the method,
 /// the keys that differ between the configs, and n. Training values are moving averages
 /// over `window` episodes. Returns the files written.
@@ -342,6 +368,11 @@ pub fn runs(
     // Every panel has a curve for every group (empty if a run lacks the column), so the
     // colours and the legend agree.
     let names = labels(&groups, x);
+    let drag = groups
+        .iter()
+        .flat_map(|g| &g.runs)
+        .all(|r| r.cfg.run.task == common::config::Task::PickAndDrag);
+    let ranges: &[Mark] = if drag { DRAG_RANGES } else { &[] };
     let a = out.join("curves.png");
     chart(
         &a,
@@ -353,14 +384,17 @@ pub fn runs(
             (
                 "evaluation success (deterministic)",
                 curves(&groups, x, &eval),
+                &[],
             ),
             (
                 "training success",
                 curves(&groups, x, &episodes(&["success"])),
+                &[],
             ),
             (
                 "episode return (the paper's reward)",
                 curves(&groups, x, &episodes(&["paper_return", "return"])),
+                ranges,
             ),
         ],
     )?;
@@ -372,16 +406,30 @@ pub fn runs(
         x,
         &names,
         &[
-            ("episode length", curves(&groups, x, &episodes(&["length"]))),
-            ("reaching", curves(&groups, x, &episodes(&["reaching"]))),
-            ("grasping", curves(&groups, x, &episodes(&["grasping"]))),
+            (
+                "episode length",
+                curves(&groups, x, &episodes(&["length"])),
+                &[],
+            ),
+            (
+                "reaching",
+                curves(&groups, x, &episodes(&["reaching"])),
+                &[],
+            ),
+            (
+                "grasping",
+                curves(&groups, x, &episodes(&["grasping"])),
+                &[],
+            ),
             (
                 "moving (to the target)",
                 curves(&groups, x, &episodes(&["moving", "moving_cube_target"])),
+                &[],
             ),
             (
                 "closest approach to the object, m",
                 curves(&groups, x, &episodes(&["closest_distance"])),
+                &[],
             ),
         ],
     )?;
