@@ -1,0 +1,99 @@
+#!/usr/bin/env bash
+# The paper-claims matrix (docs/claims.md): 13 method x task cells, seeds 1, 2, 3, in the
+# learnable profile with its levers (configs/learnable/<task>/, 1e6 env steps as the
+# paper) and without them (configs/learnable/without-levers/, 500k env steps), through
+# `learner sweep` (two jobs at a time; finished runs are skipped and stopped ones resume,
+# so calling it again goes on); then the figures like the paper's and the table of runs:
+#   docs/results/claims/<variant>/fig2  Lift: SAC, DIAYN, EBE-AC(0.1), EBE-AC(0.2)+DIAYN
+#                                       (curves.png: Fig. 2; terms.png: Fig. 7)
+#   docs/results/claims/<variant>/fig5  Lift: the same with SAC+z and DIAYN+z
+#   docs/results/claims/<variant>/fig6  Lift: EBE-AC's epsilons, multiple epsilon, w_z = 0
+#   docs/results/claims/<variant>/fig9  Drag: SAC, DIAYN, EBE-AC(0.1), EBE-AC(0.2)+DIAYN
+#   each also against episodes (<fig>-episodes/), and docs/results/claims/runs.csv (a
+#   row per run: variant, config, method, task, seed and its figures).
+# Runs are read from runs/claims*/ or, where a run is not there, from its committed copy in
+# docs/results/claims/runs/. With --figures-only no run starts: the figures of the runs
+# there are, and the table of the last finished sweeps.
+# Usage: deploy/claims.sh [--variant levers|without-levers|all] [--jobs N] [--figures-only]
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+variant=all
+jobs=2
+train=1
+while [ $# -gt 0 ]; do
+  case $1 in
+    --variant) variant=${2:?--variant needs a value}; shift 2 ;;
+    --jobs) jobs=${2:?--jobs needs a number}; shift 2 ;;
+    --figures-only) train=0; shift ;;
+    *) echo "claims.sh: unknown argument $1 (expected --variant V, --jobs N or --figures-only)" >&2; exit 2 ;;
+  esac
+done
+case $variant in
+  levers) variants=(levers) ;;
+  without-levers) variants=(without-levers) ;;
+  all) variants=(levers without-levers) ;;
+  *) echo "claims.sh: --variant: expected levers, without-levers or all, got $variant" >&2; exit 2 ;;
+esac
+[[ $jobs =~ ^[1-9][0-9]*$ ]] || { echo "claims.sh: --jobs: expected a positive integer, got $jobs" >&2; exit 2; }
+
+"$root/deploy/bootstrap.sh" >&2
+cd "$root"
+learner=$root/target/release/learner
+lift=(sac sac_z diayn diayn_z ebe_ac ebe_ac_eps02 ebe_ac_diayn ebe_ac_wz0 ebe_ac_multi_eps)
+drag=(sac diayn ebe_ac ebe_ac_diayn)
+
+# The config file, run directory prefix, runs directory and budget of a cell.
+config() { # variant task method
+  if [ "$1" = levers ]; then echo "configs/learnable/$2/$3.toml"; else echo "configs/learnable/without-levers/$2-$3.toml"; fi
+}
+prefix() { if [ "$1" = levers ]; then echo "$2-$3"; else echo "without-levers-$2-$3"; fi; }
+runs_dir() { if [ "$1" = levers ]; then echo runs/claims; else echo runs/claims-without-levers; fi; }
+steps() { if [ "$1" = levers ]; then echo 1000000; else echo 500000; fi; }
+
+for v in "${variants[@]}"; do
+  args=()
+  for m in "${lift[@]}"; do args+=(--config "$(config "$v" pick-and-lift "$m")"); done
+  for m in "${drag[@]}"; do args+=(--config "$(config "$v" pick-and-drag "$m")"); done
+  if [ "$train" = 1 ]; then
+    "$learner" sweep "${args[@]}" --seeds 1,2,3 --jobs "$jobs" --out "$(runs_dir "$v")" \
+      --set "train.total_env_steps=$(steps "$v")"
+  fi
+done
+
+# The figures: each over the cells of it that have runs.
+figure() { # variant name task methods...
+  local v=$1 name=$2 task=$3; shift 3
+  local dirs=() m seed d
+  for m in "$@"; do
+    for seed in 1 2 3; do
+      # A run here, else its committed copy (gzipped CSVs; learner plot reads both).
+      d=$(runs_dir "$v")/$(prefix "$v" "$task" "$m")-s$seed
+      [ -f "$d/episodes.csv" ] || d=docs/results/claims/runs/$(prefix "$v" "$task" "$m")-s$seed
+      if [ -f "$d/episodes.csv" ] || [ -f "$d/episodes.csv.gz" ]; then dirs+=("$d"); fi
+    done
+  done
+  [ ${#dirs[@]} -gt 0 ] || return 0
+  local out=docs/results/claims/$v/$name
+  "$learner" plot "${dirs[@]}" --out "$out" >/dev/null
+  "$learner" plot "${dirs[@]}" --x episodes --out "$out-episodes" >/dev/null
+  echo "[claims] $out: ${#dirs[@]} runs" >&2
+}
+mkdir -p docs/results/claims
+table=docs/results/claims/runs.csv
+header=
+rows=()
+for v in "${variants[@]}"; do
+  figure "$v" fig2 pick-and-lift sac diayn ebe_ac ebe_ac_diayn
+  figure "$v" fig5 pick-and-lift sac sac_z diayn diayn_z ebe_ac ebe_ac_diayn
+  figure "$v" fig6 pick-and-lift ebe_ac ebe_ac_eps02 ebe_ac_diayn ebe_ac_wz0 ebe_ac_multi_eps
+  figure "$v" fig9 pick-and-drag sac diayn ebe_ac ebe_ac_diayn
+  csv=$(runs_dir "$v")/results.csv
+  if [ -f "$csv" ]; then
+    header=$(head -n 1 "$csv")
+    while IFS= read -r line; do rows+=("$v,$line"); done < <(tail -n +2 "$csv")
+  fi
+done
+if [ -n "$header" ]; then
+  { echo "variant,$header"; printf '%s\n' "${rows[@]}"; } > "$table"
+  echo "[claims] $table: ${#rows[@]} runs" >&2
+fi
