@@ -50,6 +50,15 @@ prefix() { if [ "$1" = levers ]; then echo "$2-$3"; else echo "without-levers-$2
 runs_dir() { if [ "$1" = levers ]; then echo runs/claims; else echo runs/claims-without-levers; fi; }
 steps() { if [ "$1" = levers ]; then echo 1000000; else echo 500000; fi; }
 
+# Committed runs count as finished: copied back where the sweep looks for them (their
+# report and config say so; the held-out evaluation is cached in final_eval.json).
+for d in docs/results/claims/runs/*/; do
+  [ -d "$d" ] || continue
+  name=$(basename "$d")
+  case $name in without-levers-*) to=runs/claims-without-levers ;; *) to=runs/claims ;; esac
+  [ -e "$to/$name" ] || { mkdir -p "$to"; cp -r "$d" "$to/$name"; }
+done
+
 for v in "${variants[@]}"; do
   args=()
   for m in "${lift[@]}"; do args+=(--config "$(config "$v" pick-and-lift "$m")"); done
