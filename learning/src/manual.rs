@@ -127,11 +127,9 @@ pub fn gemm(
         fits(a.len(), ar, ac, lda) && fits(b.len(), br, bc, ldb) && fits(c.len(), m, n, ldc),
         "manual::gemm: an operand does not hold its [{m}, {n}, {k}] shape"
     );
-    let c_span = c.as_ptr_range();
+    // The inputs may share a buffer; the output shares none with them.
     assert!(
-        [a.as_ptr_range(), b.as_ptr_range()]
-            .iter()
-            .all(|s| s.end <= c_span.start || c_span.end <= s.start),
+        disjoint(&[a, &*c]) && disjoint(&[b, &*c]),
         "manual::gemm: the output overlaps an input"
     );
     if m == 0 || n == 0 {
