@@ -58,6 +58,17 @@ for d in docs/results/claims/runs/*/; do
   case $name in without-levers-*) to=runs/claims-without-levers ;; *) to=runs/claims ;; esac
   [ -e "$to/$name" ] || { mkdir -p "$to"; cp -r "$d" "$to/$name"; }
 done
+# The SAC runs without the levers of docs/learnable.md are this matrix's SAC cells (the
+# same configs, budget and seeds; SAC's update has not changed since, EBE-AC's has), moved
+# to this matrix's runs directory.
+for d in docs/results/learnable/runs/without-levers-pick-and-*-sac-s*/; do
+  [ -d "$d" ] || continue
+  to=runs/claims-without-levers/$(basename "$d")
+  [ -e "$to" ] && continue
+  mkdir -p runs/claims-without-levers
+  cp -r "$d" "$to"
+  sed -i 's|^runs_dir = "runs/learnable"$|runs_dir = "runs/claims-without-levers"|' "$to/config.toml"
+done
 
 for v in "${variants[@]}"; do
   args=()
@@ -70,6 +81,7 @@ for v in "${variants[@]}"; do
 done
 
 # The figures: each over the cells of it that have runs.
+has_episodes() { [ -f "$1/episodes.csv" ] || [ -f "$1/episodes.csv.gz" ]; }
 figure() { # variant name task methods...
   local v=$1 name=$2 task=$3; shift 3
   local dirs=() m seed d
@@ -77,8 +89,8 @@ figure() { # variant name task methods...
     for seed in 1 2 3; do
       # A run here, else its committed copy (gzipped CSVs; learner plot reads both).
       d=$(runs_dir "$v")/$(prefix "$v" "$task" "$m")-s$seed
-      [ -f "$d/episodes.csv" ] || d=docs/results/claims/runs/$(prefix "$v" "$task" "$m")-s$seed
-      if [ -f "$d/episodes.csv" ] || [ -f "$d/episodes.csv.gz" ]; then dirs+=("$d"); fi
+      has_episodes "$d" || d=docs/results/claims/runs/$(prefix "$v" "$task" "$m")-s$seed
+      if has_episodes "$d"; then dirs+=("$d"); fi
     done
   done
   [ ${#dirs[@]} -gt 0 ] || return 0
