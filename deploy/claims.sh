@@ -10,10 +10,11 @@
 #   docs/results/claims/<variant>/fig6  Lift: EBE-AC's epsilons, multiple epsilon, w_z = 0
 #   docs/results/claims/<variant>/fig9  Drag: SAC, DIAYN, EBE-AC(0.1), EBE-AC(0.2)+DIAYN
 #   each also against episodes (<fig>-episodes/), and docs/results/claims/runs.csv (a
-#   row per run: variant, config, method, task, seed and its figures).
+#   row per finished run: variant, config, method, task, seed and its figures) with
+#   docs/results/claims/<variant>/results.md (per cell: mean +- std over seeds).
 # Runs are read from runs/claims*/ or, where a run is not there, from its committed copy in
 # docs/results/claims/runs/. With --figures-only no run starts: the figures of the runs
-# there are, and the table of the last finished sweeps.
+# there are, and the tables of the runs finished so far.
 # Usage: deploy/claims.sh [--variant levers|without-levers|all] [--jobs N] [--figures-only]
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -74,10 +75,13 @@ for v in "${variants[@]}"; do
   args=()
   for m in "${lift[@]}"; do args+=(--config "$(config "$v" pick-and-lift "$m")"); done
   for m in "${drag[@]}"; do args+=(--config "$(config "$v" pick-and-drag "$m")"); done
+  sweep=("$learner" sweep "${args[@]}" --seeds 1,2,3 --out "$(runs_dir "$v")"
+    --set "train.total_env_steps=$(steps "$v")")
   if [ "$train" = 1 ]; then
-    "$learner" sweep "${args[@]}" --seeds 1,2,3 --jobs "$jobs" --out "$(runs_dir "$v")" \
-      --set "train.total_env_steps=$(steps "$v")"
+    "${sweep[@]}" --jobs "$jobs"
   fi
+  # The results table of the runs finished so far (all of them after a whole sweep).
+  "${sweep[@]}" --report-only >/dev/null || echo "[claims] $(runs_dir "$v"): no results table (above: why)" >&2
 done
 
 # The figures: each over the cells of it that have runs.
@@ -110,6 +114,8 @@ for v in "${variants[@]}"; do
   figure "$v" fig9 pick-and-drag sac diayn ebe_ac ebe_ac_diayn
   csv=$(runs_dir "$v")/results.csv
   if [ -f "$csv" ]; then
+    mkdir -p "docs/results/claims/$v"
+    cp "$(runs_dir "$v")/results.md" "docs/results/claims/$v/results.md"
     header=$(head -n 1 "$csv")
     while IFS= read -r line; do rows+=("$v,$line"); done < <(tail -n +2 "$csv")
   fi

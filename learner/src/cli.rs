@@ -51,6 +51,10 @@ pub enum Command {
         /// Held-out evaluation episodes per run for the results table.
         #[arg(long, default_value_t = 50)]
         eval_episodes: u32,
+        /// Start no run: the results table and charts of the runs finished so far (the
+        /// table names those still to run).
+        #[arg(long)]
+        report_only: bool,
     },
     /// Run the learner process of a distributed run (writes runs/<runtime.run_id>/).
     Run {
@@ -206,6 +210,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             set,
             eval_episodes,
+            report_only,
         } => {
             let jobs =
                 jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -216,6 +221,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 out,
                 set,
                 eval_episodes,
+                report_only,
             })?;
             print!("{}", std::fs::read_to_string(&table)?);
             eprintln!("[sweep] results in {}", table.display());

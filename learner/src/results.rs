@@ -206,8 +206,34 @@ pub struct Summary {
     /// mean paper return per episode, and the grasping and moving terms per env step (the
     /// task's moving terms summed: Drag has two).
     pub last_paper_return: f64,
+    pub last_reaching_per_step: f64,
     pub last_grasping_per_step: f64,
     pub last_moving_per_step: f64,
+    /// Pick-and-Drag: env steps at the first episode end where the mean paper return over
+    /// the last [`RANGE_WINDOW`] episodes is above -100 (the paper's range 2) and above 0
+    /// (range 3); `None`: never, or another task.
+    pub steps_to_range2: Option<f64>,
+    pub steps_to_range3: Option<f64>,
+}
+
+/// Episodes in the trailing mean that decides when a run reaches a reward range: enough
+/// that a few lucky episodes do not count as reaching it.
+pub const RANGE_WINDOW: usize = 100;
+
+/// Env steps at the first episode end where the mean of `returns` over the last
+/// `window` episodes (a full window) exceeds `threshold`.
+fn first_mean_above(returns: &[(f64, f64)], window: usize, threshold: f64) -> Option<f64> {
+    let mut sum = 0.0;
+    for (i, &(steps, v)) in returns.iter().enumerate() {
+        sum += v;
+        if i >= window {
+            sum -= returns[i - window].1;
+        }
+        if i + 1 >= window && sum / window as f64 > threshold {
+            return Some(steps);
+        }
+    }
+    None
 }
 
 /// The summary figures of `run`.
@@ -235,9 +261,18 @@ pub fn summarize(run: &RunData) -> Summary {
             .filter_map(|(_, v)| v.parse::<f64>().ok())
             .sum()
     };
+    let drag = run.cfg.run.task == common::Task::PickAndDrag;
+    let paper_return = run.episode_series(&["paper_return"]);
+    let to_range = |threshold| {
+        drag.then(|| first_mean_above(&paper_return, RANGE_WINDOW, threshold))
+            .flatten()
+    };
     Summary {
         last_paper_return: total(&|r| value(r, "paper_return").unwrap_or(f64::NAN))
             / last.len() as f64,
+        last_reaching_per_step: total(&|r| value(r, "reaching").unwrap_or(0.0)) / steps,
+        steps_to_range2: to_range(-100.0),
+        steps_to_range3: to_range(0.0),
         last_grasping_per_step: total(&|r| value(r, "grasping").unwrap_or(0.0)) / steps,
         last_moving_per_step: total(&moving) / steps,
         env_steps: end,
@@ -340,6 +375,22 @@ mod tests {
         assert_eq!(s.last_paper_return, 20.0);
         assert_eq!(s.last_grasping_per_step, 4.0 / 100.0);
         assert_eq!(s.last_moving_per_step, 6.0 / 100.0);
+        assert_eq!(s.last_reaching_per_step, 0.0, "no reaching column: none");
+        assert_eq!(s.steps_to_range2, None, "ranges are Pick-and-Drag's");
+        let returns: Vec<(f64, f64)> = [-150.0, -90.0, -80.0, 10.0, 30.0]
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| (100.0 * (i + 1) as f64, v))
+            .collect();
+        // Means over two: -120, -85, -35, 20.
+        assert_eq!(first_mean_above(&returns, 2, -100.0), Some(300.0));
+        assert_eq!(first_mean_above(&returns, 2, 0.0), Some(500.0));
+        assert_eq!(first_mean_above(&returns, 2, 50.0), None);
+        assert_eq!(
+            first_mean_above(&returns[..1], 2, -200.0),
+            None,
+            "a full window"
+        );
         let (m, sd) = mean_std(&[1.0, 3.0]);
         assert_eq!((m, sd), (2.0, 1.0));
     }

@@ -25,6 +25,8 @@ pub struct SweepArgs {
     pub out: PathBuf,
     pub set: Vec<String>,
     pub eval_episodes: u32,
+    /// Train nothing: report the runs finished so far.
+    pub report_only: bool,
 }
 
 /// One run of the sweep.
@@ -205,6 +207,22 @@ fn fraction_done(dir: &Path) -> f64 {
 /// Runs the sweep; returns the results table's path.
 pub fn run(a: &SweepArgs) -> anyhow::Result<PathBuf> {
     let mut jobs = plan(a)?;
+    if a.report_only {
+        let unfinished: Vec<String> = jobs
+            .iter()
+            .filter(|j| j.state != State::Done)
+            .map(|j| format!("{}-s{}", j.label, j.seed))
+            .collect();
+        jobs.retain(|j| j.state == State::Done);
+        if jobs.is_empty() {
+            return Err(BadInput(format!(
+                "--report-only: no run in {} has finished yet",
+                a.out.display()
+            ))
+            .into());
+        }
+        return report(&jobs, &a.out, a.eval_episodes, &unfinished);
+    }
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let stop = common::cli::termination_flag()?;
     let total = jobs.len();
@@ -317,7 +335,7 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<PathBuf> {
             .collect::<Vec<_>>()
             .join(", ")
     );
-    report(&jobs, &a.out, a.eval_episodes)
+    report(&jobs, &a.out, a.eval_episodes, &[])
 }
 
 /// The held-out evaluation of a finished run (cached in `final_eval.json`).
@@ -355,16 +373,26 @@ fn wall_seconds(dir: &Path) -> f64 {
 /// One run's figures in the results table.
 struct RunRow {
     seed: u64,
+    drag: bool,
     summary: results::Summary,
     eval: crate::evaluation::EvalReport,
     wall: f64,
 }
 
 /// Writes `results.csv` (a row per run), `results.md` (a row per config: mean +- std over
-/// seeds) and the charts of each task; returns the Markdown's path.
-fn report(jobs: &[Job], out: &Path, episodes: u32) -> anyhow::Result<PathBuf> {
+/// seeds, then the reward terms) and the charts of each task; returns the Markdown's path.
+/// `unfinished` names the sweep's runs left out (not finished yet).
+fn report(
+    jobs: &[Job],
+    out: &Path,
+    episodes: u32,
+    unfinished: &[String],
+) -> anyhow::Result<PathBuf> {
     let mut csv = String::from(
-        "config,method,task,seed,env_steps,wall_s,heldout_success,heldout_return,final_eval_success,steps_to_half_success,success_auc,paper_return_last10,grasping_per_step_last10,moving_per_step_last10\n",
+        "config,method,task,seed,env_steps,wall_s,heldout_success,heldout_return,final_eval_success,steps_to_half_success,success_auc,paper_return_last10,reaching_per_step_last10,grasping_per_step_last10,moving_per_step_last10,steps_to_range2,steps_to_range3\n",
+    );
+    let mut terms = String::from(
+        "| config | method | paper return, last 10 % | reaching / step | grasping / step | moving / step | env steps to range 2 | env steps to range 3 |\n|---|---|---|---|---|---|---|---|\n",
     );
     let mut md = format!(
         "| config | method | runs | held-out success ({episodes} episodes) | per seed | env steps to eval success >= 0.5 | success AUC | held-out return | wall min per run |\n|---|---|---|---|---|---|---|---|---|\n"
@@ -378,8 +406,9 @@ fn report(jobs: &[Job], out: &Path, episodes: u32) -> anyhow::Result<PathBuf> {
             let s = results::summarize(&run);
             let e = held_out_eval(j, episodes)?;
             let wall = wall_seconds(&j.dir);
+            let steps_or_never = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
             csv.push_str(&format!(
-                "{label},{},{},{},{},{wall:.0},{:.4},{:.3},{:.4},{},{:.4},{:.3},{:.5},{:.5}\n",
+                "{label},{},{},{},{},{wall:.0},{:.4},{:.3},{:.4},{},{:.4},{:.3},{:.5},{:.5},{:.5},{},{}\n",
                 results::method_label(&j.resolved),
                 j.resolved.run.task.name(),
                 j.seed,
@@ -387,15 +416,18 @@ fn report(jobs: &[Job], out: &Path, episodes: u32) -> anyhow::Result<PathBuf> {
                 e.success_rate,
                 e.mean_return,
                 s.final_eval_success,
-                s.steps_to_half_success
-                    .map_or(String::new(), |v| format!("{v}")),
+                steps_or_never(s.steps_to_half_success),
                 s.success_auc,
                 s.last_paper_return,
+                s.last_reaching_per_step,
                 s.last_grasping_per_step,
-                s.last_moving_per_step
+                s.last_moving_per_step,
+                steps_or_never(s.steps_to_range2),
+                steps_or_never(s.steps_to_range3)
             ));
             rows.push(RunRow {
                 seed: j.seed,
+                drag: j.resolved.run.task == common::Task::PickAndDrag,
                 summary: s,
                 eval: e,
                 wall,
@@ -406,22 +438,7 @@ fn report(jobs: &[Job], out: &Path, episodes: u32) -> anyhow::Result<PathBuf> {
         let (auc, auc_sd) = col(&|r| r.summary.success_auc);
         let (ret, ret_sd) = col(&|r| r.eval.mean_return);
         let (wall, _) = col(&|r| r.wall / 60.0);
-        let reached: Vec<f64> = rows
-            .iter()
-            .filter_map(|r| r.summary.steps_to_half_success)
-            .collect();
-        let steps = if reached.is_empty() {
-            format!("never ({} runs)", rows.len())
-        } else {
-            let (m, sd) = mean_std(&reached);
-            let never = rows.len() - reached.len();
-            let tail = if never > 0 {
-                format!("; {never} never")
-            } else {
-                String::new()
-            };
-            format!("{m:.0} +- {sd:.0} ({} runs{tail})", reached.len())
-        };
+        let steps = steps_to(&rows, &|r| r.summary.steps_to_half_success);
         let per_seed: Vec<String> = rows
             .iter()
             .map(|r| format!("s{}: {:.2}", r.seed, r.eval.success_rate))
@@ -438,10 +455,37 @@ fn report(jobs: &[Job], out: &Path, episodes: u32) -> anyhow::Result<PathBuf> {
             rows.len(),
             per_seed.join(", ")
         ));
+        let ranges = if rows[0].drag {
+            [
+                steps_to(&rows, &|r| r.summary.steps_to_range2),
+                steps_to(&rows, &|r| r.summary.steps_to_range3),
+            ]
+        } else {
+            ["-".to_string(), "-".to_string()]
+        };
+        terms.push_str(&format!(
+            "| {label} | {method} | {} | {} | {} | {} | {} | {} |\n",
+            per_seed_figure(&rows, 1, &|r| r.summary.last_paper_return),
+            per_seed_figure(&rows, 3, &|r| r.summary.last_reaching_per_step),
+            per_seed_figure(&rows, 3, &|r| r.summary.last_grasping_per_step),
+            per_seed_figure(&rows, 3, &|r| r.summary.last_moving_per_step),
+            ranges[0],
+            ranges[1]
+        ));
     }
     md.push_str(&format!(
         "\nHeld-out success: deterministic episodes of the final policy reset from seeds {HELD_OUT} + run seed (never evaluated during training), on the task's own rules; return in the paper's reward. Env steps to eval success >= 0.5 and the AUC come from the periodic evaluations during training. +- is the standard deviation over seeds.\n"
     ));
+    md.push_str(&format!(
+        "\nReward terms over the training episodes that end in the last 10 % of each run's env steps (mean +- std over seeds, then per seed); a reward range (Pick-and-Drag, in the paper's units) is reached at the first episode end where the mean paper return over the last {} episodes is in it.\n\n{terms}",
+        results::RANGE_WINDOW
+    ));
+    if !unfinished.is_empty() {
+        md.push_str(&format!(
+            "\nNot finished yet, so not in these tables: {}.\n",
+            unfinished.join(", ")
+        ));
+    }
     std::fs::write(out.join("results.csv"), csv)?;
     let md_path = out.join("results.md");
     std::fs::write(&md_path, md)?;
@@ -462,6 +506,30 @@ fn report(jobs: &[Job], out: &Path, episodes: u32) -> anyhow::Result<PathBuf> {
         crate::plot::runs(&dirs, &charts, 20, crate::plot::XAxis::EnvSteps)?;
     }
     Ok(md_path)
+}
+
+/// Mean +- std of env steps to a mark over the runs that reach it, and how many never do.
+fn steps_to(rows: &[RunRow], steps: &dyn Fn(&RunRow) -> Option<f64>) -> String {
+    let reached: Vec<f64> = rows.iter().filter_map(steps).collect();
+    if reached.is_empty() {
+        return format!("never ({} runs)", rows.len());
+    }
+    let (m, sd) = mean_std(&reached);
+    let never = rows.len() - reached.len();
+    let tail = if never > 0 {
+        format!("; {never} never")
+    } else {
+        String::new()
+    };
+    format!("{m:.0} +- {sd:.0} ({} runs{tail})", reached.len())
+}
+
+/// Mean +- std over the runs of a figure, then its value per seed.
+fn per_seed_figure(rows: &[RunRow], decimals: usize, figure: &dyn Fn(&RunRow) -> f64) -> String {
+    let values: Vec<f64> = rows.iter().map(figure).collect();
+    let (m, sd) = mean_std(&values);
+    let each: Vec<String> = values.iter().map(|v| format!("{v:.decimals$}")).collect();
+    format!("{m:.decimals$} +- {sd:.decimals$} ({})", each.join(", "))
 }
 
 fn tasks_len(jobs: &[Job]) -> usize {

@@ -607,6 +607,20 @@ fn a_sweep_runs_configs_by_seeds_skips_finished_runs_and_refuses_bad_input() {
         serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     r["env_steps"] = serde_json::json!(200);
     std::fs::write(&report, r.to_string()).unwrap();
+    // --report-only starts nothing and tables the finished runs, naming the other.
+    let out = sweep(&["--report-only"]);
+    let (table, log) = texts(&out);
+    assert!(
+        out.status.success() && !log.contains("[sweep] start"),
+        "{log}"
+    );
+    assert!(table.contains("| pendulum-sac | sac | 1 |"), "{table}");
+    assert!(
+        table.contains("Not finished yet, so not in these tables: pendulum-sac-s1."),
+        "{table}"
+    );
+    let csv = std::fs::read_to_string(out_dir.join("results.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 4, "the finished runs: {csv}");
     let out = sweep(&[]);
     let (_, log) = texts(&out);
     assert!(out.status.success(), "{log}");
