@@ -11,8 +11,9 @@
 #   docs/results/claims/<variant>/fig9  Drag: SAC, DIAYN, EBE-AC(0.1), EBE-AC(0.2)+DIAYN
 #   each also against episodes (<fig>-episodes/), and docs/results/claims/runs.csv (a
 #   row per finished run: variant, config, method, task, seed and its figures) with
-#   docs/results/claims/<variant>/results.md (per cell: mean +- std over seeds).
-# Runs are read from runs/claims*/ or, where a run is not there, from its committed copy in
+#   docs/results/claims/<variant>/results.md (per cell: mean +- std over seeds) and
+#   docs/results/claims/compute.md (wall time per run by cell, total).
+# Finished runs are read from runs/claims*/ or, where one is not there, from its committed copy in
 # docs/results/claims/runs/. With --figures-only no run starts: the figures of the runs
 # there are, and the tables of the runs finished so far.
 # Usage: deploy/claims.sh [--variant levers|without-levers|all] [--jobs N] [--figures-only]
@@ -84,8 +85,13 @@ for v in "${variants[@]}"; do
   "${sweep[@]}" --report-only >/dev/null || echo "[claims] $(runs_dir "$v"): no results table (above: why)" >&2
 done
 
-# The figures: each over the cells of it that have runs.
-has_episodes() { [ -f "$1/episodes.csv" ] || [ -f "$1/episodes.csv.gz" ]; }
+# The figures: each over the finished runs of its cells.
+# A run that has all its env steps (its report says so; a stopped run's says fewer).
+finished() { # dir steps
+  local done
+  done=$(sed -n 's/^ *"env_steps": *\([0-9]*\).*/\1/p' "$1/report.json" 2>/dev/null | head -n 1)
+  [ -n "$done" ] && [ "$done" -ge "$2" ]
+}
 figure() { # variant name task methods...
   local v=$1 name=$2 task=$3; shift 3
   local dirs=() m seed d
@@ -93,8 +99,8 @@ figure() { # variant name task methods...
     for seed in 1 2 3; do
       # A run here, else its committed copy (gzipped CSVs; learner plot reads both).
       d=$(runs_dir "$v")/$(prefix "$v" "$task" "$m")-s$seed
-      has_episodes "$d" || d=docs/results/claims/runs/$(prefix "$v" "$task" "$m")-s$seed
-      if has_episodes "$d"; then dirs+=("$d"); fi
+      finished "$d" "$(steps "$v")" || d=docs/results/claims/runs/$(prefix "$v" "$task" "$m")-s$seed
+      if finished "$d" "$(steps "$v")"; then dirs+=("$d"); fi
     done
   done
   [ ${#dirs[@]} -gt 0 ] || return 0
@@ -123,4 +129,16 @@ done
 if [ -n "$header" ]; then
   { echo "variant,$header"; printf '%s\n' "${rows[@]}"; } > "$table"
   echo "[claims] $table: ${#rows[@]} runs" >&2
+  # The compute: wall time per run by cell (two runs at a time on this machine), and total.
+  awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) col[$i] = i; next }
+    { key = $col["variant"] " | " $col["task"] " | " $col["method"]; n[key]++
+      w[key] += $col["wall_s"]; total += $col["wall_s"]; runs++ }
+    END {
+      print "| variant | task | method | runs | wall min per run | wall h |"
+      print "|---|---|---|---|---|---|"
+      for (k in n) printf "| %s | %d | %.1f | %.2f |\n", k, n[k], w[k] / n[k] / 60, w[k] / 3600 | "sort"
+      close("sort")
+      printf "\nTotal: %d runs, %.1f h of run wall time (two at a time: about %.1f h on the clock).\n", runs, total / 3600, total / 7200
+    }' "$table" > docs/results/claims/compute.md
+  echo "[claims] docs/results/claims/compute.md" >&2
 fi

@@ -35,7 +35,8 @@ pub fn load_font() -> anyhow::Result<()> {
 }
 
 /// Rows of a CSV file as column -> value maps; `X.csv` may also be stored as `X.csv.gz`
-/// (as committed results are).
+/// (as committed results are). An empty file (a run's `eval.csv` before its first
+/// evaluation) has no rows.
 pub fn read_csv(path: &Path) -> anyhow::Result<Vec<BTreeMap<String, String>>> {
     let gz = path.with_extension("csv.gz");
     let text = if !path.exists() && gz.exists() {
@@ -52,11 +53,10 @@ pub fn read_csv(path: &Path) -> anyhow::Result<Vec<BTreeMap<String, String>>> {
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?
     };
     let mut lines = text.lines();
-    let header: Vec<&str> = lines
-        .next()
-        .with_context(|| format!("{}: empty", path.display()))?
-        .split(',')
-        .collect();
+    let Some(header) = lines.next() else {
+        return Ok(Vec::new());
+    };
+    let header: Vec<&str> = header.split(',').collect();
     Ok(lines
         .filter(|l| !l.is_empty())
         .map(|l| {
@@ -499,4 +499,25 @@ pub fn scaling(csv: &Path, out: &Path) -> anyhow::Result<()> {
     }
     root.present()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_rows_by_column_and_an_empty_file_has_none() {
+        let dir = std::env::temp_dir().join(format!("read-csv-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (empty, full) = (dir.join("eval.csv"), dir.join("episodes.csv"));
+        std::fs::write(&empty, "").unwrap();
+        std::fs::write(&full, "env_steps,success\n100,0\n200,1\n").unwrap();
+        assert!(read_csv(&empty).unwrap().is_empty());
+        let rows = read_csv(&full).unwrap();
+        assert_eq!(rows.len(), 2);
+        assert_eq!(rows[1]["env_steps"], "200");
+        assert_eq!(rows[1]["success"], "1");
+        assert!(read_csv(&dir.join("none.csv")).is_err(), "a missing file");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

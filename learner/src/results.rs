@@ -209,6 +209,9 @@ pub struct Summary {
     pub last_reaching_per_step: f64,
     pub last_grasping_per_step: f64,
     pub last_moving_per_step: f64,
+    /// The mean over those episodes of each one's closest approach of the gripper to the
+    /// object, m (NaN where the task has none).
+    pub last_closest_distance: f64,
     /// Pick-and-Drag: env steps at the first episode end where the mean paper return over
     /// the last [`RANGE_WINDOW`] episodes is above -100 (the paper's range 2) and above 0
     /// (range 3); `None`: never, or another task.
@@ -271,6 +274,8 @@ pub fn summarize(run: &RunData) -> Summary {
         last_paper_return: total(&|r| value(r, "paper_return").unwrap_or(f64::NAN))
             / last.len() as f64,
         last_reaching_per_step: total(&|r| value(r, "reaching").unwrap_or(0.0)) / steps,
+        last_closest_distance: total(&|r| value(r, "closest_distance").unwrap_or(f64::NAN))
+            / last.len() as f64,
         steps_to_range2: to_range(-100.0),
         steps_to_range3: to_range(0.0),
         last_grasping_per_step: total(&|r| value(r, "grasping").unwrap_or(0.0)) / steps,
@@ -376,6 +381,7 @@ mod tests {
         assert_eq!(s.last_grasping_per_step, 4.0 / 100.0);
         assert_eq!(s.last_moving_per_step, 6.0 / 100.0);
         assert_eq!(s.last_reaching_per_step, 0.0, "no reaching column: none");
+        assert!(s.last_closest_distance.is_nan(), "no closest approach: NaN");
         assert_eq!(s.steps_to_range2, None, "ranges are Pick-and-Drag's");
         let returns: Vec<(f64, f64)> = [-150.0, -90.0, -80.0, 10.0, 30.0]
             .iter()

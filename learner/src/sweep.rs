@@ -389,10 +389,10 @@ fn report(
     unfinished: &[String],
 ) -> anyhow::Result<PathBuf> {
     let mut csv = String::from(
-        "config,method,task,seed,env_steps,wall_s,heldout_success,heldout_return,final_eval_success,steps_to_half_success,success_auc,paper_return_last10,reaching_per_step_last10,grasping_per_step_last10,moving_per_step_last10,steps_to_range2,steps_to_range3\n",
+        "config,method,task,seed,env_steps,wall_s,heldout_success,heldout_return,final_eval_success,steps_to_half_success,success_auc,paper_return_last10,reaching_per_step_last10,grasping_per_step_last10,moving_per_step_last10,closest_distance_last10,steps_to_range2,steps_to_range3\n",
     );
     let mut terms = String::from(
-        "| config | method | paper return, last 10 % | reaching / step | grasping / step | moving / step | env steps to range 2 | env steps to range 3 |\n|---|---|---|---|---|---|---|---|\n",
+        "| config | method | paper return, last 10 % | reaching / step | grasping / step | moving / step | closest approach, m | env steps to range 2 | env steps to range 3 |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut md = format!(
         "| config | method | runs | held-out success ({episodes} episodes) | per seed | env steps to eval success >= 0.5 | success AUC | held-out return | wall min per run |\n|---|---|---|---|---|---|---|---|---|\n"
@@ -408,7 +408,7 @@ fn report(
             let wall = wall_seconds(&j.dir);
             let steps_or_never = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
             csv.push_str(&format!(
-                "{label},{},{},{},{},{wall:.0},{:.4},{:.3},{:.4},{},{:.4},{:.3},{:.5},{:.5},{:.5},{},{}\n",
+                "{label},{},{},{},{},{wall:.0},{:.4},{:.3},{:.4},{},{:.4},{:.3},{:.5},{:.5},{:.5},{:.4},{},{}\n",
                 results::method_label(&j.resolved),
                 j.resolved.run.task.name(),
                 j.seed,
@@ -422,6 +422,7 @@ fn report(
                 s.last_reaching_per_step,
                 s.last_grasping_per_step,
                 s.last_moving_per_step,
+                s.last_closest_distance,
                 steps_or_never(s.steps_to_range2),
                 steps_or_never(s.steps_to_range3)
             ));
@@ -464,11 +465,12 @@ fn report(
             ["-".to_string(), "-".to_string()]
         };
         terms.push_str(&format!(
-            "| {label} | {method} | {} | {} | {} | {} | {} | {} |\n",
+            "| {label} | {method} | {} | {} | {} | {} | {} | {} | {} |\n",
             per_seed_figure(&rows, 1, &|r| r.summary.last_paper_return),
             per_seed_figure(&rows, 3, &|r| r.summary.last_reaching_per_step),
             per_seed_figure(&rows, 3, &|r| r.summary.last_grasping_per_step),
             per_seed_figure(&rows, 3, &|r| r.summary.last_moving_per_step),
+            per_seed_figure(&rows, 3, &|r| r.summary.last_closest_distance),
             ranges[0],
             ranges[1]
         ));
@@ -477,7 +479,7 @@ fn report(
         "\nHeld-out success: deterministic episodes of the final policy reset from seeds {HELD_OUT} + run seed (never evaluated during training), on the task's own rules; return in the paper's reward. Env steps to eval success >= 0.5 and the AUC come from the periodic evaluations during training. +- is the standard deviation over seeds.\n"
     ));
     md.push_str(&format!(
-        "\nReward terms over the training episodes that end in the last 10 % of each run's env steps (mean +- std over seeds, then per seed); a reward range (Pick-and-Drag, in the paper's units) is reached at the first episode end where the mean paper return over the last {} episodes is in it.\n\n{terms}",
+        "\nReward terms over the training episodes that end in the last 10 % of each run's env steps (mean +- std over seeds, then per seed; the closest approach is the gripper's to the object it reaches for (the cube; on Pick-and-Drag the stick), the least in each episode, averaged); a reward range (Pick-and-Drag, in the paper's units) is reached at the first episode end where the mean paper return over the last {} episodes is in it.\n\n{terms}",
         results::RANGE_WINDOW
     ));
     if !unfinished.is_empty() {
