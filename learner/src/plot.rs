@@ -188,9 +188,11 @@ fn short(v: f64) -> String {
 /// A horizontal line across a panel, with its label (Fig. 9's reward ranges).
 type Mark = (f64, &'static str);
 
-/// The paper's Pick-and-Drag reward ranges (Fig. 9): range 2 above -100, range 3 above 0,
-/// in the paper's reward.
-const DRAG_RANGES: &[Mark] = &[(-100.0, "range 2: > -100"), (0.0, "range 3: > 0")];
+/// The paper's Pick-and-Drag reward ranges (Fig. 9).
+const DRAG_RANGES: &[Mark] = &[
+    (crate::results::DRAG_RANGE_BOUNDS[0], "range 2: > -100"),
+    (crate::results::DRAG_RANGE_BOUNDS[1], "range 3: > 0"),
+];
 
 fn panel(
     area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,

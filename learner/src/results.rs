@@ -213,11 +213,15 @@ pub struct Summary {
     /// object, m (NaN where the task has none).
     pub last_closest_distance: f64,
     /// Pick-and-Drag: env steps at the first episode end where the mean paper return over
-    /// the last [`RANGE_WINDOW`] episodes is above -100 (the paper's range 2) and above 0
-    /// (range 3); `None`: never, or another task.
+    /// the last [`RANGE_WINDOW`] episodes is in the paper's range 2 and in range 3
+    /// ([`DRAG_RANGE_BOUNDS`]); `None`: never, or another task.
     pub steps_to_range2: Option<f64>,
     pub steps_to_range3: Option<f64>,
 }
+
+/// The paper's Pick-and-Drag reward ranges (Fig. 9), in the paper's reward: range 2 is
+/// above the first bound, range 3 above the second.
+pub const DRAG_RANGE_BOUNDS: [f64; 2] = [-100.0, 0.0];
 
 /// Episodes in the trailing mean that decides when a run reaches a reward range: enough
 /// that a few lucky episodes do not count as reaching it.
@@ -276,8 +280,8 @@ pub fn summarize(run: &RunData) -> Summary {
         last_reaching_per_step: total(&|r| value(r, "reaching").unwrap_or(0.0)) / steps,
         last_closest_distance: total(&|r| value(r, "closest_distance").unwrap_or(f64::NAN))
             / last.len() as f64,
-        steps_to_range2: to_range(-100.0),
-        steps_to_range3: to_range(0.0),
+        steps_to_range2: to_range(DRAG_RANGE_BOUNDS[0]),
+        steps_to_range3: to_range(DRAG_RANGE_BOUNDS[1]),
         last_grasping_per_step: total(&|r| value(r, "grasping").unwrap_or(0.0)) / steps,
         last_moving_per_step: total(&moving) / steps,
         env_steps: end,

@@ -373,7 +373,6 @@ fn wall_seconds(dir: &Path) -> f64 {
 /// One run's figures in the results table.
 struct RunRow {
     seed: u64,
-    drag: bool,
     summary: results::Summary,
     eval: crate::evaluation::EvalReport,
     wall: f64,
@@ -428,7 +427,6 @@ fn report(
             ));
             rows.push(RunRow {
                 seed: j.seed,
-                drag: j.resolved.run.task == common::Task::PickAndDrag,
                 summary: s,
                 eval: e,
                 wall,
@@ -444,19 +442,18 @@ fn report(
             .iter()
             .map(|r| format!("s{}: {:.2}", r.seed, r.eval.success_rate))
             .collect();
-        let method = results::method_label(
-            &jobs
-                .iter()
-                .find(|j| j.label == label)
-                .expect("a job")
-                .resolved,
-        );
+        let config = &jobs
+            .iter()
+            .find(|j| j.label == label)
+            .expect("a job")
+            .resolved;
+        let method = results::method_label(config);
         md.push_str(&format!(
             "| {label} | {method} | {} | {succ:.2} +- {succ_sd:.2} | {} | {steps} | {auc:.2} +- {auc_sd:.2} | {ret:.1} +- {ret_sd:.1} | {wall:.1} |\n",
             rows.len(),
             per_seed.join(", ")
         ));
-        let ranges = if rows[0].drag {
+        let ranges = if config.run.task == common::Task::PickAndDrag {
             [
                 steps_to(&rows, &|r| r.summary.steps_to_range2),
                 steps_to(&rows, &|r| r.summary.steps_to_range3),
