@@ -92,12 +92,23 @@ impl XAxis {
     }
 }
 
-/// One curve per config: at each grid point the mean and standard deviation over the runs
-/// that reach it, and how many do.
+/// One curve per config: at each grid point the mean over the runs that reach it and the
+/// band of +- one standard deviation (lower, upper) around it.
 struct Curve {
     x: Vec<f64>,
     mean: Vec<f64>,
-    std: Vec<f64>,
+    band: Vec<(f64, f64)>,
+}
+
+/// The values a series can take, to which its band is clipped: a rate's band stays in
+/// [0, 1] (mean +- std of three seeds at 0 and 0.24 would reach below 0).
+type Bounds = Option<(f64, f64)>;
+const RATE: Bounds = Some((0.0, 1.0));
+
+/// mean +- std, clipped to `bounds`.
+fn band(mean: f64, std: f64, bounds: Bounds) -> (f64, f64) {
+    let (lo, hi) = bounds.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
+    ((mean - std).max(lo), (mean + std).min(hi))
 }
 
 /// Points of the curves.
@@ -122,8 +133,9 @@ type Extract<'a> = &'a dyn Fn(&RunData) -> Vec<(f64, f64)>;
 
 /// The curve of each group: every run's series (from `extract`, against env steps or
 /// episodes), held from each point to the next and averaged over the runs that reach each
-/// grid point; a run that ends early drops out where it ends (the legend says so).
-fn curves(groups: &[Group], x: XAxis, extract: Extract) -> Vec<Curve> {
+/// grid point; a run that ends early drops out where it ends (the legend says so). The band
+/// is clipped to `bounds`.
+fn curves(groups: &[Group], x: XAxis, extract: Extract, bounds: Bounds) -> Vec<Curve> {
     let mut out = Vec::new();
     for g in groups {
         let runs: Vec<Vec<(f64, f64)>> = g
@@ -152,7 +164,7 @@ fn curves(groups: &[Group], x: XAxis, extract: Extract) -> Vec<Curve> {
         let mut c = Curve {
             x: Vec::new(),
             mean: Vec::new(),
-            std: Vec::new(),
+            band: Vec::new(),
         };
         for k in 0..=GRID {
             let at = end * k as f64 / GRID as f64;
@@ -167,7 +179,7 @@ fn curves(groups: &[Group], x: XAxis, extract: Extract) -> Vec<Curve> {
             let (m, sd) = crate::results::mean_std(&vals);
             c.x.push(at);
             c.mean.push(m);
-            c.std.push(sd);
+            c.band.push(band(m, sd, bounds));
         }
         out.push(c);
     }
@@ -207,11 +219,11 @@ fn panel(
         .fold(1.0, f64::max);
     let lo = curves
         .iter()
-        .flat_map(|c| c.mean.iter().zip(&c.std).map(|(m, s)| m - s))
+        .flat_map(|c| c.band.iter().map(|b| b.0))
         .fold(f64::INFINITY, f64::min);
     let hi = curves
         .iter()
-        .flat_map(|c| c.mean.iter().zip(&c.std).map(|(m, s)| m + s))
+        .flat_map(|c| c.band.iter().map(|b| b.1))
         .fold(f64::NEG_INFINITY, f64::max);
     let (lo, hi) = if lo.is_finite() && hi > lo {
         (lo, hi)
@@ -236,10 +248,10 @@ fn panel(
         .draw()?;
     for (i, c) in curves.iter().enumerate() {
         let color = Palette99::pick(i).to_rgba();
-        if c.std.iter().any(|s| *s > 0.0) {
+        if c.band.iter().any(|(lo, hi)| hi > lo) {
             let band: Vec<(f64, f64)> = (0..c.x.len())
-                .map(|k| (c.x[k], c.mean[k] + c.std[k]))
-                .chain((0..c.x.len()).rev().map(|k| (c.x[k], c.mean[k] - c.std[k])))
+                .map(|k| (c.x[k], c.band[k].1))
+                .chain((0..c.x.len()).rev().map(|k| (c.x[k], c.band[k].0)))
                 .collect();
             chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.2).filled())))?;
         }
@@ -304,7 +316,8 @@ fn labels(groups: &[Group], x: XAxis) -> Vec<String> {
             let (lo, hi) = ends.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &e| {
                 (lo.min(e), hi.max(e))
             });
-            if lo < hi {
+            // Runs end a few steps apart (an episode's end); a spread shows where it is seen.
+            if short(lo) != short(hi) {
                 format!(
                     "{} (n={}; runs end at {}..{} {})",
                     g.label,
@@ -385,17 +398,17 @@ pub fn runs(
         &[
             (
                 "evaluation success (deterministic)",
-                curves(&groups, x, &eval),
+                curves(&groups, x, &eval, RATE),
                 &[],
             ),
             (
                 "training success",
-                curves(&groups, x, &episodes(&["success"])),
+                curves(&groups, x, &episodes(&["success"]), RATE),
                 &[],
             ),
             (
                 "episode return (the paper's reward)",
-                curves(&groups, x, &episodes(&["paper_return", "return"])),
+                curves(&groups, x, &episodes(&["paper_return", "return"]), None),
                 ranges,
             ),
         ],
@@ -410,27 +423,32 @@ pub fn runs(
         &[
             (
                 "episode length",
-                curves(&groups, x, &episodes(&["length"])),
+                curves(&groups, x, &episodes(&["length"]), None),
                 &[],
             ),
             (
                 "reaching",
-                curves(&groups, x, &episodes(&["reaching"])),
+                curves(&groups, x, &episodes(&["reaching"]), None),
                 &[],
             ),
             (
                 "grasping",
-                curves(&groups, x, &episodes(&["grasping"])),
+                curves(&groups, x, &episodes(&["grasping"]), None),
                 &[],
             ),
             (
                 "moving (to the target)",
-                curves(&groups, x, &episodes(&["moving", "moving_cube_target"])),
+                curves(
+                    &groups,
+                    x,
+                    &episodes(&["moving", "moving_cube_target"]),
+                    None,
+                ),
                 &[],
             ),
             (
                 "closest approach to the object, m",
-                curves(&groups, x, &episodes(&["closest_distance"])),
+                curves(&groups, x, &episodes(&["closest_distance"]), None),
                 &[],
             ),
         ],
@@ -506,6 +524,14 @@ pub fn scaling(csv: &Path, out: &Path) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_rate_band_stays_in_zero_to_one_and_others_are_not_clipped() {
+        let close = |(a, b): (f64, f64), (c, d): (f64, f64)| (a - c).abs() + (b - d).abs() < 1e-12;
+        assert!(close(band(0.08, 0.11, RATE), (0.0, 0.19)));
+        assert!(close(band(0.95, 0.1, RATE), (0.85, 1.0)));
+        assert!(close(band(-150.0, 20.0, None), (-170.0, -130.0)));
+    }
 
     #[test]
     fn csv_rows_by_column_and_an_empty_file_has_none() {
