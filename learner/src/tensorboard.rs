@@ -2,8 +2,9 @@
 //! (`events.out.tfevents.<time>.<host>.<pid>` under `<run>/tb/`), each record
 //! `len: u64 LE, masked crc32c(len), data, masked crc32c(data)`, each data an `Event`
 //! protocol buffer (wall_time = 1, step = 2, file_version = 3, summary = 5 with
-//! `Summary.value = 1 { tag = 1, simple_value = 2 }`) encoded by hand: scalars are all we
-//! write, and no maintained crate writes them with fewer dependencies.
+//! `Summary.value = 1 { tag = 1, simple_value = 2 }`, session_log = 7 with `status = 1`)
+//! encoded by hand: scalars and a restart marker are all we write, and no maintained crate
+//! writes them with fewer dependencies. Every scalar's step is the run's env steps.
 
 use std::io::Write;
 use std::path::Path;
@@ -49,6 +50,18 @@ impl EventWriter {
         event.push(2 << 3); // step: int64, varint
         varint(&mut event, step);
         bytes_field(&mut event, 5, &summary);
+        self.record(&event)
+    }
+
+    /// A restart marker (TensorFlow's `SessionLog` START) at `step`: TensorBoard drops the
+    /// events of earlier files at `step` and after, which a stopped run had logged past its
+    /// checkpoint and its resumed process logs again.
+    pub fn restart(&mut self, step: u64) -> std::io::Result<()> {
+        let mut event = Vec::new();
+        double_field(&mut event, 1, wall_time());
+        event.push(2 << 3); // step: int64, varint
+        varint(&mut event, step);
+        bytes_field(&mut event, 7, &[1 << 3, 1]); // session_log { status: START }
         self.record(&event)
     }
 

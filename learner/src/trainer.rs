@@ -290,6 +290,11 @@ impl Trainer {
         }
         t.counters = checkpoint.counters;
         t.started = checkpoint.counters;
+        if let Some(tb) = t.tb.as_mut() {
+            // What the stopped process logged after the checkpoint's last env step is
+            // logged again from here on: TensorBoard is told to drop the first copy.
+            tb.restart(t.counters.env_steps + 1)?;
+        }
         t.recent = checkpoint.state.recent.iter().copied().collect();
         t.skipped_blocks = checkpoint.state.skipped_blocks;
         t.wall_before = checkpoint.state.wall_s;
@@ -536,7 +541,7 @@ impl Trainer {
                     row.extend(means.iter().map(|&v| fmt(v)));
                     if let Some(tb) = self.tb.as_mut() {
                         for (name, &v) in self.means.names().iter().zip(&means) {
-                            tb.scalar(&format!("train/{name}"), c.learner_steps, v)?;
+                            tb.scalar(&format!("train/{name}"), c.env_steps, v)?;
                         }
                     }
                     if let Some(u) = self.updates_csv.as_mut() {

@@ -312,8 +312,35 @@ fn a_resumed_run_goes_on_exactly_where_its_checkpoint_stopped() {
         std::fs::copy(from.join(f), to.join(f)).unwrap();
     }
     std::fs::write(part.join("checkpoints/latest"), "0000000002").unwrap();
+    // The stopped process's TensorBoard events went on past the checkpoint (to step 600).
+    let first_events = std::fs::read_dir(full.join("tb"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|f| !read_events(f).iter().any(|e| e.0 == RESTART))
+        .unwrap();
+    std::fs::create_dir_all(part.join("tb")).unwrap();
+    std::fs::copy(&first_events, part.join("tb/0-stopped")).unwrap();
     let out = resume(&part, &[]);
     assert!(out.status.success(), "{}", texts(&out).1);
+    // The resumed file starts with a restart marker one step after the checkpoint's 400;
+    // read as TensorBoard does (a marker drops the earlier files' events at its step and
+    // after), every episode is there once.
+    let mut seen: Vec<(String, u64, f32)> = read_events(&part.join("tb/0-stopped"));
+    let resumed = std::fs::read_dir(part.join("tb"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|f| !f.ends_with("0-stopped"))
+        .unwrap();
+    let events = read_events(&resumed);
+    assert_eq!((events[0].0.as_str(), events[0].1), (RESTART, 401));
+    seen.retain(|e| e.1 < 401);
+    seen.extend(events);
+    let steps: Vec<u64> = seen
+        .iter()
+        .filter(|e| e.0 == "episode/return")
+        .map(|e| e.1)
+        .collect();
+    assert_eq!(steps, [200, 400, 600]);
     // Its progress rates count from where this process started.
     let progress: serde_json::Value =
         serde_json::from_str(&String::from_utf8(read(&part, "progress.json")).unwrap()).unwrap();
@@ -862,6 +889,11 @@ fn an_exported_policy_is_rebuilt_in_pytorch_from_the_file_alone() {
 
 /// The scalars of TensorFlow event files, read from the bytes: every record's two masked
 /// CRC-32C checked, each `Event`'s step and its summary values decoded.
+/// The tag under which [`read_events`] reports a restart marker (`SessionLog` START).
+const RESTART: &str = "SessionLog.START";
+
+/// The scalars of an event file as (tag, step, value), a restart marker as ([`RESTART`],
+/// step, 0), each record's length and data checked against its CRCs.
 fn read_events(file: &std::path::Path) -> Vec<(String, u64, f32)> {
     fn crc32c(data: &[u8]) -> u32 {
         // Bit by bit (no table): an independent check of the writer's.
@@ -935,6 +967,11 @@ fn read_events(file: &std::path::Path) -> Vec<(String, u64, f32)> {
         i += 16 + n;
         let event = fields(data);
         let step = event.iter().find(|f| f.0 == 2).map_or(0, |f| f.3);
+        for log in event.iter().filter(|f| f.0 == 7) {
+            if fields(&log.2).iter().any(|f| f.0 == 1 && f.3 == 1) {
+                out.push((RESTART.to_string(), step, 0.0));
+            }
+        }
         for summary in event.iter().filter(|f| f.0 == 5) {
             for value in fields(&summary.2).iter().filter(|f| f.0 == 1) {
                 let v = fields(&value.2);
