@@ -1,9 +1,8 @@
 //! `learner bench-update`: gradient steps per second at batch 256 on one thread, with the
 //! shapes of Pick-and-Lift (state 55, z 5, action 7) and random batches.
 
-use common::transition::{MAX_STATE, MAX_Z};
-use common::{Config, Rng, Transition};
-use learning::batch::{Batch, Dims};
+use common::{Config, Rng};
+use learning::batch::{random_transitions, Batch, Dims};
 use learning::methods;
 use std::time::Instant;
 
@@ -35,26 +34,7 @@ pub fn bench_update(cfg: &Config, steps: u32, warmup: u32) -> UpdateBench {
     };
     let mut learner = methods::build(cfg, dims, 0);
     let mut rng = Rng::new(1);
-    let batch: Vec<Transition> = (0..cfg.algo.batch_size)
-        .map(|_| {
-            let mut t = Transition::default();
-            for v in t.state[..MAX_STATE]
-                .iter_mut()
-                .chain(&mut t.next_state)
-                .chain(&mut t.z[..MAX_Z])
-            {
-                *v = rng.normal() as f32;
-            }
-            for v in t.next_z.iter_mut().chain(&mut t.skill) {
-                *v = rng.normal() as f32;
-            }
-            for v in &mut t.action {
-                *v = rng.range(-1.0, 1.0) as f32;
-            }
-            t.reward = rng.normal() as f32;
-            t
-        })
-        .collect();
+    let batch = random_transitions(cfg.algo.batch_size, &mut rng);
     let b = Batch::new(&batch, &dims, cfg.algo.gamma);
     for _ in 0..warmup {
         learner.update(&b);

@@ -1,7 +1,33 @@
 //! A sampled batch of transitions as tensors.
 
-use common::Transition;
+use common::{Rng, Transition};
 use tch::Tensor;
+
+/// `n` transitions of random content, for benchmarks and tests: every array filled with
+/// standard normals, actions uniform in (-0.9, 0.9) (inside tanh's range, so their
+/// log-densities are finite), rewards standard normal.
+pub fn random_transitions(n: usize, rng: &mut Rng) -> Vec<Transition> {
+    (0..n)
+        .map(|_| {
+            let mut t = Transition::default();
+            for v in t
+                .state
+                .iter_mut()
+                .chain(&mut t.next_state)
+                .chain(&mut t.z)
+                .chain(&mut t.next_z)
+                .chain(&mut t.skill)
+            {
+                *v = rng.normal() as f32;
+            }
+            for v in &mut t.action {
+                *v = rng.range(-0.9, 0.9) as f32;
+            }
+            t.reward = rng.normal() as f32;
+            t
+        })
+        .collect()
+}
 
 /// The sizes of a task's vectors (the used prefix of each `Transition` array).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -4,9 +4,9 @@
 //! that stay together over many steps.
 
 use common::config::{AlgoConfig, Backend, Config, Method, MiEstimator, NetworkConfig};
-use common::{Rng, Transition};
+use common::Rng;
 use learning::agent::{Bonus, PolicyBonus, SacAgent, Sampled};
-use learning::batch::{Batch, Dims};
+use learning::batch::{random_transitions, Batch, Dims};
 use learning::methods::{self, diayn::Skills, ebe_ac::information};
 use learning::optim::Temperature;
 use tch::Tensor;
@@ -140,30 +140,6 @@ fn soft_target_value_matches_the_reference() {
     }
 }
 
-/// A batch of random transitions (every array filled; the learner reads its sizes).
-fn batch(rng: &mut Rng) -> Vec<Transition> {
-    (0..64)
-        .map(|_| {
-            let mut t = Transition::default();
-            for v in t
-                .state
-                .iter_mut()
-                .chain(&mut t.next_state)
-                .chain(&mut t.z)
-                .chain(&mut t.next_z)
-                .chain(&mut t.skill)
-            {
-                *v = rng.normal() as f32;
-            }
-            for v in &mut t.action {
-                *v = rng.range(-0.9, 0.9) as f32;
-            }
-            t.reward = rng.normal() as f32;
-            t
-        })
-        .collect()
-}
-
 #[test]
 fn every_method_trains_the_same_in_both_backends() {
     let d = Dims {
@@ -190,7 +166,7 @@ fn every_method_trains_the_same_in_both_backends() {
         });
         let mut rng = Rng::new(12);
         for step in 0..20 {
-            let ts = batch(&mut rng);
+            let ts = random_transitions(64, &mut rng);
             let b = Batch::new(&ts, &d, 0.99);
             let [fast, reference] = learners.each_mut().map(|l| l.update(&b));
             for ((name, a), (_, r)) in fast.iter().zip(&reference) {
@@ -229,7 +205,7 @@ fn discriminator_gradient_and_pseudo_reward_match_the_reference() {
         cfg.algo.backend = backend;
         Skills::new(&cfg, d, &mut Rng::new(8))
     });
-    let ts = batch(&mut Rng::new(9));
+    let ts = random_transitions(64, &mut Rng::new(9));
     let b = Batch::new(&ts, &d, 0.99);
     close(
         &fast.pseudo_reward(&b),

@@ -272,7 +272,6 @@ impl Learner for EbeAc {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use common::Transition;
 
     fn ebe(estimator: MiEstimator) -> EbeAc {
         let mut cfg = Config::default();
@@ -403,21 +402,7 @@ mod tests {
                 skill: 5,
             };
             let mut e = EbeAc::new(&cfg, d, &mut Rng::new(7));
-            let mut rng = Rng::new(3);
-            let ts: Vec<Transition> = (0..32)
-                .map(|_| {
-                    let mut t = Transition::default();
-                    for v in t
-                        .state
-                        .iter_mut()
-                        .chain(&mut t.next_state)
-                        .chain(&mut t.skill)
-                    {
-                        *v = rng.normal() as f32;
-                    }
-                    t
-                })
-                .collect();
+            let ts = crate::batch::random_transitions(32, &mut Rng::new(3));
             let stats = e.update(&Batch::new(&ts, &d, 0.99));
             assert!(stats.iter().all(|(_, v)| v.is_finite()), "{stats:?}");
             let mi = stats.iter().find(|(k, _)| *k == "mi").unwrap().1;
