@@ -13,8 +13,8 @@
 #   row per finished run: variant, config, method, task, seed and its figures) with
 #   docs/results/claims/<variant>/results.md (per cell: mean +- std over seeds) and
 #   docs/results/claims/compute.md (wall time per run by cell, total).
-# Finished runs are read from runs/claims*/ or, where one is not there, from its committed copy in
-# docs/results/claims/runs/. With --figures-only no run starts: the figures of the runs
+# Committed runs (docs/results/claims/runs/) are copied into runs/claims*/ where missing, so
+# a fresh clone draws them. With --figures-only no run starts: the figures of the runs
 # there are, and the tables of the runs finished so far.
 # Usage: deploy/claims.sh [--variant levers|without-levers|all] [--jobs N] [--figures-only]
 set -euo pipefail
@@ -85,22 +85,18 @@ for v in "${variants[@]}"; do
   "${sweep[@]}" --report-only >/dev/null || echo "[claims] $(runs_dir "$v"): no results table (above: why)" >&2
 done
 
-# The figures: each over the finished runs of its cells.
-# A run that has all its env steps (its report says so; a stopped run's says fewer).
-finished() { # dir steps
-  local done
-  done=$(sed -n 's/^ *"env_steps": *\([0-9]*\).*/\1/p' "$1/report.json" 2>/dev/null | head -n 1)
-  [ -n "$done" ] && [ "$done" -ge "$2" ]
-}
+# The figures: each over the finished runs of its cells, as the sweep's results.csv (just
+# written by --report-only) lists them: a row per finished run, config and seed first.
 figure() { # variant name task methods...
   local v=$1 name=$2 task=$3; shift 3
-  local dirs=() m seed d
+  local dirs=() m seed csv
+  csv=$(runs_dir "$v")/results.csv
+  [ -f "$csv" ] || return 0
   for m in "$@"; do
     for seed in 1 2 3; do
-      # A run here, else its committed copy (gzipped CSVs; learner plot reads both).
-      d=$(runs_dir "$v")/$(prefix "$v" "$task" "$m")-s$seed
-      finished "$d" "$(steps "$v")" || d=docs/results/claims/runs/$(prefix "$v" "$task" "$m")-s$seed
-      if finished "$d" "$(steps "$v")"; then dirs+=("$d"); fi
+      if grep -q "^$(prefix "$v" "$task" "$m"),[^,]*,[^,]*,$seed," "$csv"; then
+        dirs+=("$(runs_dir "$v")/$(prefix "$v" "$task" "$m")-s$seed")
+      fi
     done
   done
   [ ${#dirs[@]} -gt 0 ] || return 0
