@@ -241,8 +241,9 @@ impl Agent {
     }
 }
 
-/// How one episode went.
-#[derive(Clone, Debug, Default, PartialEq)]
+/// How one episode went (serializable: `learner train-local` keeps an episode acted but not
+/// yet trained on in its checkpoint).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EpisodeSummary {
     pub length: u32,
     pub reward: f64,
@@ -257,9 +258,17 @@ pub struct EpisodeSummary {
     pub weight_version: u64,
     pub epsilon: f64,
     /// UR3 tasks: the closest the grasp centre came to the object (the least
-    /// -r_reaching, m) and the best r_fingers of the episode; NaN for other tasks.
+    /// -r_reaching, m) and the best r_fingers of the episode; NaN for other tasks (JSON
+    /// writes NaN as null).
+    #[serde(deserialize_with = "nan_from_null")]
     pub closest: f64,
+    #[serde(deserialize_with = "nan_from_null")]
     pub best_fingers: f64,
+}
+
+/// Reads a number that JSON wrote as null because it was NaN.
+fn nan_from_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// Plays one episode from reset `seed` with `agent`, handing each transition to `emit`

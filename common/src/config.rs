@@ -500,6 +500,11 @@ pub struct TrainConfig {
     /// TensorBoard scalars under `<run>/tb/` (episodes, update blocks, evaluations,
     /// speed): `tensorboard --logdir runs`.
     pub tensorboard: bool,
+    /// `learner train-local` (R): act the next episode on a second thread while the
+    /// learner trains on the last episode's end, so the next episode acts with weights
+    /// one update behind (the distributed runtime's sync mode with `runtime.max_backlog`
+    /// = 1). Off: act, then train, one after the other (as the paper).
+    pub overlap_acting: bool,
 }
 
 /// What the learner does about a non-finite loss or weight (nothing non-finite is ever
@@ -524,6 +529,7 @@ impl Default for TrainConfig {
             on_non_finite: NonFinite::Stop,
             max_skipped_blocks: 10,
             tensorboard: true,
+            overlap_acting: false,
         }
     }
 }

@@ -2,11 +2,13 @@
 //! process, no IPC, calling the same pieces the distributed runtime calls: the actor's
 //! [`Agent`] acting through the pure-Rust policy on exported weights, the FIFO
 //! [`ReplayBuffer`], and the [`Trainer`] for the gradient steps after each episode end.
-//! Runtime code only: no loss math here.
+//! With `train.overlap_acting` the next episode is acted on a second thread while the
+//! learner trains. Runtime code only: no loss math here.
 
 use crate::trainer::{TrainReport, Trainer};
-use actor::acting::{run_episode, Agent};
-use actor::env;
+use actor::acting::{run_episode, Agent, EpisodeSummary};
+use actor::env::{self, Env};
+use anyhow::Context;
 use common::cli::{BadInput, Interrupted};
 use common::cut::Cut;
 use common::transition::EpisodeId;
@@ -18,34 +20,52 @@ use std::path::Path;
 /// `resume`, goes on from the run's latest checkpoint.
 pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result<TrainReport> {
     let master = cfg.run.seed;
-    let (mut trainer, mut replay, mut replay_rng) = if resume {
+    let (mut trainer, mut replay, mut replay_rng, mut pending) = if resume {
         let checkpoint = Trainer::read_checkpoint(cfg, run_dir)?;
-        let snapshot = replay::snapshot::read(&checkpoint.dir.join("replay.bin"))
-            .map_err(|e| BadInput(format!("{e:#}")))?;
-        let (buffer, rng, _) = snapshot.into_buffer(cfg.replay.capacity);
-        (Trainer::resume(cfg, run_dir, checkpoint)?, buffer, rng)
+        let bad = |e: anyhow::Error| BadInput(format!("{e:#}"));
+        let snapshot = replay::snapshot::read(&checkpoint.dir.join("replay.bin")).map_err(bad)?;
+        let pending = Pending::read(&checkpoint.state.runtime)
+            .with_context(|| format!("{}: runtime", checkpoint.dir.join("resume.json").display()))
+            .map_err(bad)?;
+        let trained = checkpoint.state.cut.episodes[0] as u64;
+        let (buffer, rng, held) = snapshot.into_buffer(cfg.replay.capacity);
+        if held.episodes[0] as u64 != trained + pending.episode.is_some() as u64 {
+            return Err(BadInput(format!(
+                "{}: replay holds {} episodes for {trained} trained on and {} pending: not one checkpoint",
+                checkpoint.dir.display(),
+                held.episodes[0],
+                pending.episode.is_some() as u8
+            ))
+            .into());
+        }
+        let trainer = Trainer::resume(cfg, run_dir, checkpoint)?;
+        (trainer, buffer, rng, pending.episode)
     } else {
         (
             Trainer::new(cfg, run_dir)?,
             ReplayBuffer::<Transition>::new(cfg.replay.capacity),
             seeds::replay_stream(master),
+            None,
         )
     };
     let mut env = env::make(cfg.run.task, &cfg.env);
     let spec = env.spec().clone();
     let mut agent = Agent::new(cfg, &spec);
     agent.set_weights(trainer.counters().weight_version, trainer.policies())?;
-    // One actor: the episodes trained on are its first `episodes`.
+    // One actor: replay holds its first `episodes` trained on, and the pending one.
     let save_full = |trainer: &mut Trainer,
                      replay: &ReplayBuffer<Transition>,
-                     rng: &common::Rng|
+                     rng: &common::Rng,
+                     pending: &Option<EpisodeSummary>|
      -> anyhow::Result<()> {
-        let mut cut = Cut::default();
-        cut.episodes[0] = trainer.counters().episodes as u32;
+        let mut trained = Cut::default();
+        trained.episodes[0] = trainer.counters().episodes as u32;
+        let mut held = trained;
+        held.episodes[0] += pending.is_some() as u32;
         let dir = trainer.checkpoint_dir();
         std::fs::create_dir_all(&dir)?;
-        replay::snapshot::write(&dir.join("replay.bin"), replay, rng, &cut)?;
-        trainer.save_checkpoint(&cut, serde_json::Value::Null)?;
+        replay::snapshot::write(&dir.join("replay.bin"), replay, rng, &held)?;
+        trainer.save_checkpoint(&trained, Pending::value(pending)?)?;
         Ok(())
     };
     let interrupt = common::cli::termination_flag()?;
@@ -53,40 +73,70 @@ pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result
     let mut episode_buf = Vec::new();
     while !trainer.done() && !interrupted() {
         let episode = trainer.counters().episodes;
-        let seed = seeds::episode_seed(master, 0, episode);
-        let ep = run_episode(
-            env.as_mut(),
-            &mut agent,
-            seed,
-            trainer.fraction(),
-            false,
-            EpisodeId {
-                actor: 0,
-                generation: 0,
-                episode: episode as u32,
-            },
-            |t, _| episode_buf.push(*t),
-        );
-        actor::episode_data::prepare(cfg, &mut episode_buf, seed);
-        for t in episode_buf.drain(..) {
-            replay.push(t);
-        }
+        let ep = match pending.take() {
+            Some(ep) => ep,
+            None => {
+                let fraction = trainer.fraction();
+                let ep = act(
+                    cfg,
+                    env.as_mut(),
+                    &mut agent,
+                    episode,
+                    fraction,
+                    &mut episode_buf,
+                );
+                for t in episode_buf.drain(..) {
+                    replay.push(t);
+                }
+                ep
+            }
+        };
         let batch_size = trainer.replay_batch_size();
         let steps = cfg.algo.gradient_steps;
-        let updated = trainer.episode_end(0, &ep, replay.len(), steps, |batch| {
-            replay.sample_into(&mut replay_rng, batch_size, batch);
-            Ok(())
-        })?;
+        let mut train = |trainer: &mut Trainer| {
+            trainer.episode_end(0, &ep, replay.len(), steps, |batch| {
+                replay.sample_into(&mut replay_rng, batch_size, batch);
+                Ok(())
+            })
+        };
+        let updated = if cfg.train.overlap_acting {
+            // The next episode acts with the weights and schedule before this update.
+            let fraction = trainer.fraction();
+            let (updated, next) = std::thread::scope(|s| {
+                let acting = s.spawn(|| {
+                    act(
+                        cfg,
+                        env.as_mut(),
+                        &mut agent,
+                        episode + 1,
+                        fraction,
+                        &mut episode_buf,
+                    )
+                });
+                let updated = train(&mut trainer);
+                let next = acting
+                    .join()
+                    .unwrap_or_else(|e| std::panic::resume_unwind(e));
+                (updated, next)
+            });
+            for t in episode_buf.drain(..) {
+                replay.push(t);
+            }
+            pending = Some(next);
+            updated?
+        } else {
+            train(&mut trainer)?
+        };
         if updated {
             agent.set_weights(trainer.counters().weight_version, trainer.policies())?;
         }
         if trainer.checkpoint_due() {
-            save_full(&mut trainer, &replay, &replay_rng)?;
+            save_full(&mut trainer, &replay, &replay_rng, &pending)?;
         }
     }
     // The end of the run, or Ctrl-C: save it as it stands.
     if trainer.checkpoint_pending() {
-        save_full(&mut trainer, &replay, &replay_rng)?;
+        save_full(&mut trainer, &replay, &replay_rng, &pending)?;
     }
     let report = trainer.finish()?;
     if interrupted() {
@@ -98,4 +148,53 @@ pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result
         .into());
     }
     Ok(report)
+}
+
+/// Plays episode `episode` of the one actor, its transitions prepared for replay into
+/// `buf`.
+fn act(
+    cfg: &Config,
+    env: &mut dyn Env,
+    agent: &mut Agent,
+    episode: u64,
+    fraction: f64,
+    buf: &mut Vec<Transition>,
+) -> EpisodeSummary {
+    let seed = seeds::episode_seed(cfg.run.seed, 0, episode);
+    let id = EpisodeId {
+        actor: 0,
+        generation: 0,
+        episode: episode as u32,
+    };
+    let ep = run_episode(env, agent, seed, fraction, false, id, |t, _| buf.push(*t));
+    actor::episode_data::prepare(cfg, buf, seed);
+    ep
+}
+
+/// What a train-local checkpoint keeps of its runtime (`resume.json`'s `runtime`): with
+/// `train.overlap_acting`, the episode acted but not trained on yet (its transitions are
+/// in the checkpoint's replay), so the resumed run trains on it next as the stopped one
+/// would have.
+#[derive(Default, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Pending {
+    episode: Option<EpisodeSummary>,
+}
+
+impl Pending {
+    fn value(episode: &Option<EpisodeSummary>) -> anyhow::Result<serde_json::Value> {
+        Ok(match episode {
+            None => serde_json::Value::Null,
+            Some(_) => serde_json::to_value(Pending {
+                episode: episode.clone(),
+            })?,
+        })
+    }
+
+    fn read(value: &serde_json::Value) -> anyhow::Result<Self> {
+        Ok(match value {
+            serde_json::Value::Null => Self::default(),
+            v => serde_json::from_value(v.clone())?,
+        })
+    }
 }

@@ -577,6 +577,75 @@ fn the_learnable_profile_resumes_exactly() {
     assert!(episodes.lines().count() > 3, "{episodes}");
 }
 
+/// The `weight_version` column of a run's episodes.csv.
+fn weight_versions(run: &std::path::Path) -> Vec<u64> {
+    let episodes = std::fs::read_to_string(run.join("episodes.csv")).unwrap();
+    let mut lines = episodes.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let column = header.iter().position(|c| *c == "weight_version").unwrap();
+    lines
+        .map(|l| l.split(',').nth(column).unwrap().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn overlapped_acting_lags_one_update_repeats_and_resumes_exactly() {
+    // Pendulum SAC, 5 episodes of 200 steps, updates from the second episode end on; a
+    // checkpoint every 2 episodes, all kept.
+    let runs = runs_dir("overlap");
+    let mut sets = vec![
+        "--set",
+        "train.total_env_steps=1000",
+        "--set",
+        "train.checkpoint_every=2",
+        "--set",
+        "train.keep_checkpoints=100",
+        "--set",
+        "algo.min_replay=300",
+    ];
+    let out = train(&runs, "sequential", &sets);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    sets.extend(["--set", "train.overlap_acting=true"]);
+    for id in ["full", "again"] {
+        let out = train(&runs, id, &sets);
+        assert!(out.status.success(), "{id}: {}", texts(&out).1);
+    }
+    let full = runs.join("full");
+    // Acting, then training: episode k acts with the weights of k updates once there are
+    // any; overlapped, with those of the update before.
+    assert_eq!(weight_versions(&runs.join("sequential")), [0, 0, 1, 2, 3]);
+    assert_eq!(weight_versions(&full), [0, 0, 0, 1, 2]);
+    let files = [
+        "episodes.csv",
+        "updates.csv",
+        "eval.csv",
+        "checkpoint.safetensors",
+    ];
+    tests::assert_same_files(&runs.join("again"), &full, &files, "the same seed again");
+    // The checkpoint after episode 2 keeps episode 3, acted but not trained on (its
+    // transitions in replay); resumed from there, the run goes on as the one that never
+    // stopped.
+    let from = full.join("checkpoints/0000000002");
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(from.join("resume.json")).unwrap()).unwrap();
+    assert_eq!(state["runtime"]["episode"]["length"], 200, "{state}");
+    assert!(state["runtime"]["episode"]["closest"].is_null(), "{state}");
+    let part = runs.join("part");
+    let to = part.join("checkpoints/0000000002");
+    std::fs::create_dir_all(&to).unwrap();
+    for f in ["config.toml", "episodes.csv", "updates.csv", "eval.csv"] {
+        std::fs::copy(full.join(f), part.join(f)).unwrap();
+    }
+    for f in ["learner.safetensors", "replay.bin", "resume.json"] {
+        std::fs::copy(from.join(f), to.join(f)).unwrap();
+    }
+    std::fs::write(part.join("checkpoints/latest"), "0000000002").unwrap();
+    let out = resume(&part, &[]);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    tests::assert_same_files(&part, &full, &files, "overlapped, resumed from episode 2");
+    std::fs::remove_dir_all(&runs).ok();
+}
+
 #[test]
 fn a_sweep_runs_configs_by_seeds_skips_finished_runs_and_refuses_bad_input() {
     let out_dir = runs_dir("sweep");

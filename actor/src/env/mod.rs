@@ -82,8 +82,9 @@ pub struct Step {
     pub outcome: Outcome,
 }
 
-/// An episodic continuous-control environment with actions in (-1, 1)^n.
-pub trait Env {
+/// An episodic continuous-control environment with actions in (-1, 1)^n (`Send`:
+/// `train-local` may act on a second thread).
+pub trait Env: Send {
     fn spec(&self) -> &EnvSpec;
     /// Starts an episode whose initial state is determined by `seed` alone.
     fn reset(&mut self, seed: u64) -> Observation;
