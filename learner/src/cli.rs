@@ -113,8 +113,9 @@ pub enum Command {
     BenchUpdate {
         #[command(flatten)]
         config: ConfigArgs,
-        #[arg(long, value_enum, default_value = "sac")]
-        method: common::config::Method,
+        /// The method to time (default: the config's `algo.method`; SAC without a config).
+        #[arg(long, value_enum)]
+        method: Option<common::config::Method>,
         /// Timed gradient steps.
         #[arg(long, default_value_t = 1000)]
         steps: u32,
@@ -300,7 +301,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             json,
         } => {
             let mut cfg = config.load()?;
-            cfg.algo.method = method;
+            if let Some(method) = method {
+                cfg.algo.method = method;
+            }
             let report = crate::bench::bench_update(&cfg, steps, warmup);
             print(&report, json)?;
         }

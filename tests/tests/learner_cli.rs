@@ -187,7 +187,24 @@ fn bench_update_prints_json() {
     assert!(out.status.success(), "{stderr}");
     let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
     assert!(v["us_per_step"].as_f64().unwrap() > 0.0);
-    assert_eq!(v["batch"], 256);
+    assert_eq!((&v["batch"], &v["method"]), (&256.into(), &"ebe_ac".into()));
+    // Without --method, a config's own method is timed, at its shapes.
+    let mut c = bin("learner");
+    c.args([
+        "bench-update",
+        "--config",
+        "configs/learnable/pick-and-lift/diayn.toml",
+        "--steps",
+        "2",
+        "--warmup",
+        "1",
+        "--json",
+    ]);
+    let out = run(c, LIMIT);
+    let (stdout, stderr) = texts(&out);
+    assert!(out.status.success(), "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(v["method"], "diayn", "{v}");
 }
 
 #[test]
