@@ -169,41 +169,30 @@ fn bad_learner_input_exits_2() {
     assert!(texts(&out).1.contains("/no/such/config.toml"));
 }
 
-#[test]
-fn bench_update_prints_json() {
+/// `learner bench-update ARGS --warmup 1 --json`: its JSON report.
+fn bench_update(args: &[&str]) -> serde_json::Value {
     let mut c = bin("learner");
-    c.args([
-        "bench-update",
-        "--method",
-        "ebe_ac",
-        "--steps",
-        "5",
-        "--warmup",
-        "1",
-        "--json",
-    ]);
+    c.arg("bench-update")
+        .args(args)
+        .args(["--warmup", "1", "--json"]);
     let out = run(c, LIMIT);
     let (stdout, stderr) = texts(&out);
-    assert!(out.status.success(), "{stderr}");
-    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert!(out.status.success(), "{args:?}: {stderr}");
+    serde_json::from_str(stdout.trim()).unwrap()
+}
+
+#[test]
+fn bench_update_prints_json() {
+    let v = bench_update(&["--method", "ebe_ac", "--steps", "5"]);
     assert!(v["us_per_step"].as_f64().unwrap() > 0.0);
     assert_eq!((&v["batch"], &v["method"]), (&256.into(), &"ebe_ac".into()));
     // Without --method, a config's own method is timed, at its shapes.
-    let mut c = bin("learner");
-    c.args([
-        "bench-update",
+    let v = bench_update(&[
         "--config",
         "configs/learnable/pick-and-lift/diayn.toml",
         "--steps",
         "2",
-        "--warmup",
-        "1",
-        "--json",
     ]);
-    let out = run(c, LIMIT);
-    let (stdout, stderr) = texts(&out);
-    assert!(out.status.success(), "{stderr}");
-    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
     assert_eq!(v["method"], "diayn", "{v}");
 }
 
