@@ -1,6 +1,6 @@
 //! The `learner` command line: flags lower into one [`common::Config`].
 
-use crate::{evaluation, run_dir, train_local, trainer};
+use crate::{evaluation, run_dir, train_local};
 use clap::{Parser, Subcommand};
 use common::cli::ConfigArgs;
 use std::path::PathBuf;
@@ -229,7 +229,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::ResumeCheck { run_dir, set } => {
             let cfg = run_dir::resume_config(&run_dir, &set)?;
-            let checkpoint = trainer::Trainer::read_checkpoint(&cfg, &run_dir)?;
+            let checkpoint = crate::runtime::read_checkpoint(&cfg, &run_dir)?;
             for a in 0..cfg.runtime.actors as usize {
                 println!("{}", checkpoint.state.cut.generations[a]);
             }

@@ -12,8 +12,9 @@
 //! ratio and policy lag.
 
 use crate::run_dir::create_run_dir;
-use crate::trainer::{TrainReport, Trainer};
+use crate::trainer::{LatestCheckpoint, TrainReport, Trainer};
 use actor::acting::EpisodeSummary;
+use common::cli::BadInput;
 use common::config::Mode;
 use common::cut::Cut;
 use common::ipc::UpdateConnections;
@@ -21,6 +22,7 @@ use common::ipc::{self, Bus, ControlMsg, EpisodeMsg, Role, SnapshotRequest, Weig
 use common::policy::PolicyWeights;
 use common::transition::EpisodeId;
 use common::Config;
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 /// What the learner counted (over the whole run: a resumed learner goes on from its
@@ -184,13 +186,29 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
     Ok((report, c))
 }
 
+/// The latest full checkpoint of the run in `run_dir`, checked as [`Trainer::read_checkpoint`]
+/// does and for this runtime: one of `train-local` holding an episode acted but not trained
+/// on is bad input, as the actors would act that episode again.
+pub fn read_checkpoint(cfg: &Config, run_dir: &Path) -> anyhow::Result<LatestCheckpoint> {
+    let checkpoint = Trainer::read_checkpoint(cfg, run_dir)?;
+    if crate::train_local::Pending::held_in(&checkpoint.state.runtime) {
+        return Err(BadInput(format!(
+            "{}: runtime: written by `learner train-local` with an episode acted but not trained on (train.overlap_acting): go on with `learner train-local --resume {}`",
+            checkpoint.dir.join("resume.json").display(),
+            run_dir.display()
+        ))
+        .into());
+    }
+    Ok(checkpoint)
+}
+
 /// The trainer, the accounted episodes and the counters a run starts from: new, or its
 /// latest full checkpoint's.
 fn begin(cfg: &Config, resume: bool) -> anyhow::Result<(Trainer, Cut, LearnerCounters)> {
     let mut c = LearnerCounters::default();
     let (trainer, accounted) = if resume {
         let run_dir = cfg.run_dir();
-        let checkpoint = Trainer::read_checkpoint(cfg, &run_dir)?;
+        let checkpoint = read_checkpoint(cfg, &run_dir)?;
         let (dir, state) = (checkpoint.dir.clone(), checkpoint.state.clone());
         if !state.runtime.is_null() {
             c = serde_json::from_value(state.runtime)?;

@@ -21,11 +21,19 @@ use std::path::Path;
 pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result<TrainReport> {
     let master = cfg.run.seed;
     let (mut trainer, mut replay, mut replay_rng, mut pending) = if resume {
+        // A run another process still writes is refused before its checkpoint is judged.
+        common::run_lock::lock(run_dir)?;
         let checkpoint = Trainer::read_checkpoint(cfg, run_dir)?;
         let bad = |e: anyhow::Error| BadInput(format!("{e:#}"));
         let snapshot = replay::snapshot::read(&checkpoint.dir.join("replay.bin")).map_err(bad)?;
         let pending = Pending::read(&checkpoint.state.runtime)
-            .with_context(|| format!("{}: runtime", checkpoint.dir.join("resume.json").display()))
+            .with_context(|| {
+                format!(
+                    "{}: runtime: not a train-local checkpoint (a run of `learner run` goes on with `deploy/local.sh --resume {}`)",
+                    checkpoint.dir.join("resume.json").display(),
+                    run_dir.display()
+                )
+            })
             .map_err(bad)?;
         let trained = checkpoint.state.cut.episodes[0] as u64;
         let (buffer, rng, held) = snapshot.into_buffer(cfg.replay.capacity);
@@ -177,7 +185,7 @@ fn act(
 /// would have.
 #[derive(Default, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Pending {
+pub(crate) struct Pending {
     episode: Option<EpisodeSummary>,
 }
 
@@ -189,6 +197,12 @@ impl Pending {
                 episode: episode.clone(),
             })?,
         })
+    }
+
+    /// Whether `runtime` is a train-local one holding an episode not yet trained on,
+    /// which only `train-local --resume` goes on with.
+    pub(crate) fn held_in(runtime: &serde_json::Value) -> bool {
+        Self::read(runtime).is_ok_and(|p| p.episode.is_some())
     }
 
     fn read(value: &serde_json::Value) -> anyhow::Result<Self> {

@@ -502,6 +502,15 @@ fn a_live_run_has_one_owner_and_is_left_unharmed() {
         serde_json::json!([episodes]),
         "no other launch's actor joined: {learner}"
     );
+    // Not a train-local run: `train-local --resume` names it and writes nothing.
+    let mut local = tests::bin("learner");
+    local.args(["train-local", "--resume", dir.to_str().unwrap()]);
+    let out = tests::run(local, minute);
+    let (_, stderr) = texts(&out);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("not a train-local checkpoint"), "{stderr}");
+    let after = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
+    assert_eq!(after.lines().count() - 1, rows, "nothing written");
     // The owners are gone, and their lock with them: the run goes on when asked.
     let steps = report["env_steps"].as_u64().unwrap();
     let more = format!("train.total_env_steps={}", steps + 400);

@@ -646,6 +646,13 @@ fn overlapped_acting_lags_one_update_repeats_and_resumes_exactly() {
         std::fs::copy(from.join(f), to.join(f)).unwrap();
     }
     std::fs::write(part.join("checkpoints/latest"), "0000000002").unwrap();
+    // The distributed runtime would act the pending episode again: refused, named.
+    let mut check = bin("learner");
+    check.args(["resume-check", part.to_str().unwrap()]);
+    let out = tests::run(check, Duration::from_secs(60));
+    let stderr = texts(&out).1;
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("learner train-local --resume"), "{stderr}");
     let out = resume(&part, &[]);
     assert!(out.status.success(), "{}", texts(&out).1);
     tests::assert_same_files(&part, &full, &files, "overlapped, resumed from episode 2");
