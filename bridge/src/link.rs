@@ -24,13 +24,6 @@ impl Side {
             Side::Learner => "learner",
         }
     }
-
-    pub fn peer(self) -> Side {
-        match self {
-            Side::Actors => Side::Learner,
-            Side::Learner => Side::Actors,
-        }
-    }
 }
 
 /// What a bridge is asked to do (`bridge run` lowers its flags into this).

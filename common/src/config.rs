@@ -484,7 +484,7 @@ pub struct TrainConfig {
     pub threads: usize,
     /// Where run directories are created.
     pub runs_dir: String,
-    /// Evaluate the deployed policy every this many episodes (0: never), for this many episodes.
+    /// Evaluate the deployed policy every this many episodes (0: only at the end), for this many episodes.
     pub eval_every: u32,
     pub eval_episodes: u32,
     /// A full checkpoint (learner, replay buffer, counters; what `--resume` continues

@@ -96,8 +96,7 @@ pub const JOINTS: [JointData; 6] = [
     },
 ];
 
-/// Base mass, kg, and base cylinder radius, m.
-pub const BASE_MASS: f64 = 2.0;
+/// Base cylinder radius, m (the base is fixed: no mass).
 pub const BASE_RADIUS: f64 = 0.075;
 
 /// Distance along the flange axis (z6) from the flange to the grasp centre between the
