@@ -11,6 +11,7 @@
 //! set the ratio per transition (`runtime.samples_per_insert`). Both measure the achieved
 //! ratio and policy lag.
 
+use crate::checkpoint::Counters;
 use crate::run_dir::create_run_dir;
 use crate::trainer::{LatestCheckpoint, TrainReport, Trainer};
 use actor::acting::EpisodeSummary;
@@ -59,6 +60,19 @@ pub struct LearnerCounters {
     pub wall_seconds: f64,
 }
 
+impl LearnerCounters {
+    /// The trainer's figures `t` and the derived ones, after `wall` s of this process.
+    fn settle(&mut self, t: Counters, wall: f64) {
+        self.episodes = t.episodes;
+        self.env_steps = t.env_steps;
+        self.learner_steps = t.learner_steps;
+        self.weight_version = t.weight_version;
+        self.gradient_steps_per_episode = t.learner_steps as f64 / t.episodes.max(1) as f64;
+        self.mean_policy_lag = self.policy_lag_sum as f64 / t.episodes.max(1) as f64;
+        self.wall_seconds = wall;
+    }
+}
+
 /// The weights message: header and the policies' flat weights back to back.
 fn weights_message(policies: &[PolicyWeights], header: &mut WeightsHeader) -> Vec<f32> {
     header.policies = policies.len() as u32;
@@ -92,8 +106,14 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
     let mut arrivals = Arrivals::new(cfg.runtime.actors as usize, &accounted, ports.timeout);
     let mut ratio = Ratio::of(cfg, c.owed_steps);
     let mut stalled = None;
+    let mut counters_file = common::counters::Periodic::new("learner");
     let result = (|| -> anyhow::Result<()> {
         while !trainer.done() {
+            counters_file.tick(cfg, || {
+                let mut now = c.clone();
+                now.settle(trainer.counters(), start.elapsed().as_secs_f64());
+                now
+            });
             if ports.bus.terminated() {
                 tracing::info!("learner: interrupted, saving the run as it stands");
                 break;
@@ -175,14 +195,8 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
     result?;
 
     let t = trainer.counters();
-    c.episodes = t.episodes;
-    c.env_steps = t.env_steps;
-    c.learner_steps = t.learner_steps;
-    c.weight_version = t.weight_version;
-    c.gradient_steps_per_episode = t.learner_steps as f64 / t.episodes.max(1) as f64;
-    c.mean_policy_lag = c.policy_lag_sum as f64 / t.episodes.max(1) as f64;
     let report = trainer.finish()?;
-    c.wall_seconds = start.elapsed().as_secs_f64();
+    c.settle(t, start.elapsed().as_secs_f64());
     Ok((report, c))
 }
 

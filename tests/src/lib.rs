@@ -95,6 +95,20 @@ pub fn u64s(v: &serde_json::Value) -> Vec<u64> {
         .collect()
 }
 
+/// The values of the column `name` of a run's CSV file (`episodes.csv`, ...), row by row.
+pub fn csv_column(path: &std::path::Path, name: &str) -> Vec<String> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header = lines.next().unwrap_or_default();
+    let column = header
+        .split(',')
+        .position(|c| c == name)
+        .unwrap_or_else(|| panic!("{}: no column {name} in {header}", path.display()));
+    lines
+        .map(|l| l.split(',').nth(column).unwrap_or_default().to_string())
+        .collect()
+}
+
 /// stdout and stderr as text.
 pub fn texts(out: &Output) -> (String, String) {
     (

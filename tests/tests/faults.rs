@@ -225,10 +225,21 @@ fn dead_process_stops_the_run(tag: &str, what: &str, name: &str) {
         &id,
         &["train.total_env_steps=1000000", "algo.gradient_steps=20"],
     );
-    kill_when_running(&mut child, &id, what, Duration::from_millis(1500));
+    // Killed once it has written its counters while running: they stay, whole.
+    let counters = run_dir(&id).join(format!("counters/{name}.json"));
+    let start = Instant::now();
+    while !counters.exists() {
+        if start.elapsed() > Duration::from_secs(60) {
+            kill_run(&mut child, &id);
+            panic!("{name} wrote no counters while running");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    kill_when_running(&mut child, &id, what, Duration::ZERO);
     let (code, _, stderr) = finish(child, &id);
     assert_eq!(code, Some(1), "{stderr}");
     assert!(stderr.contains(&format!("{name} died")), "{stderr}");
+    assert!(json(counters).is_object());
     for what in ["replay run", "learner run", "actor run"] {
         assert!(
             pid_of(&id, what).is_none(),

@@ -367,20 +367,8 @@ fn a_resumed_run_goes_on_exactly_where_its_checkpoint_stopped() {
         "resumed from episode 2 against the run that never stopped",
     );
     // The epsilon schedule went on across the stop (0.4, 0.3, then 0.2 after it).
-    let episodes = String::from_utf8(read(&part, "episodes.csv")).unwrap();
-    let column = episodes
-        .lines()
-        .next()
-        .unwrap()
-        .split(',')
-        .position(|c| c == "epsilon")
-        .unwrap();
-    let eps: Vec<&str> = episodes
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').nth(column).unwrap())
-        .collect();
-    assert_eq!(eps, ["0.400000", "0.300000", "0.200000"], "{episodes}");
+    let eps = tests::csv_column(&part.join("episodes.csv"), "epsilon");
+    assert_eq!(eps, ["0.400000", "0.300000", "0.200000"]);
     // Extending a finished run: a larger total goes on from its last checkpoint, and the
     // config it went on with is recorded (the earlier one kept).
     let out = resume(&part, &["--set", "train.total_env_steps=800"]);
@@ -585,12 +573,9 @@ fn the_learnable_profile_resumes_exactly() {
 
 /// The `weight_version` column of a run's episodes.csv.
 fn weight_versions(run: &std::path::Path) -> Vec<u64> {
-    let episodes = std::fs::read_to_string(run.join("episodes.csv")).unwrap();
-    let mut lines = episodes.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let column = header.iter().position(|c| *c == "weight_version").unwrap();
-    lines
-        .map(|l| l.split(',').nth(column).unwrap().parse().unwrap())
+    tests::csv_column(&run.join("episodes.csv"), "weight_version")
+        .iter()
+        .map(|v| v.parse().unwrap())
         .collect()
 }
 
@@ -1102,16 +1087,10 @@ fn training_writes_tensorboard_scalars_that_read_back() {
     }
     assert!(scalars.iter().all(|s| s.2.is_finite()));
     // The episode returns are the ones in episodes.csv.
-    let csv = std::fs::read_to_string(runs.join("t1/episodes.csv")).unwrap();
-    let col = csv
-        .lines()
-        .next()
-        .unwrap()
-        .split(',')
-        .position(|c| c == "return")
-        .unwrap();
-    for (row, e) in csv.lines().skip(1).zip(&episodes) {
-        let want: f32 = row.split(',').nth(col).unwrap().parse().unwrap();
+    let returns = tests::csv_column(&runs.join("t1/episodes.csv"), "return");
+    assert_eq!(returns.len(), episodes.len());
+    for (value, e) in returns.iter().zip(&episodes) {
+        let want: f32 = value.parse().unwrap();
         assert!(
             (want - e.2).abs() <= 1e-3 * want.abs().max(1.0),
             "{want} vs {}",
