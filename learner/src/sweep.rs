@@ -473,7 +473,7 @@ fn report(
         ));
     }
     md.push_str(&format!(
-        "\nHeld-out success: deterministic episodes of the final policy reset from seeds {HELD_OUT} + run seed (never evaluated during training), on the task's own rules; return in the paper's reward. Env steps to eval success >= 0.5 and the AUC come from the periodic evaluations during training. +- is the standard deviation over seeds.\n"
+        "\nHeld-out success: deterministic episodes of the final policy reset from seeds {HELD_OUT} + run seed (never evaluated during training), on the task's own rules; return in the paper's reward. Env steps to eval success >= 0.5 and the AUC come from the periodic evaluations during training. +- is the standard deviation over seeds (population: divided by the number of seeds).\n"
     ));
     md.push_str(&format!(
         "\nReward terms over the training episodes that end in the last 10 % of each run's env steps (mean +- std over seeds, then per seed; the closest approach is the gripper's to the object it reaches for (the cube; on Pick-and-Drag the stick), the least in each episode, averaged); a reward range (Pick-and-Drag, in the paper's units) is reached at the first episode end where the mean paper return over the last {} episodes is in it.\n\n{terms}",
