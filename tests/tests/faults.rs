@@ -112,13 +112,18 @@ fn finish(child: std::process::Child, id: &str) -> (Option<i32>, String, String)
 /// Waits until run `id` has written its first full checkpoint; fails with the launcher's
 /// output and the run's logs if the launcher ends first or none comes within two minutes.
 fn await_first_checkpoint(child: std::process::Child, id: &str) -> std::process::Child {
+    await_file(child, id, "checkpoints/latest")
+}
+
+/// Waits (2 min at most) until the run's file `name` exists while the launcher runs.
+fn await_file(child: std::process::Child, id: &str, name: &str) -> std::process::Child {
     let mut child = child;
     let start = Instant::now();
-    while !run_dir(id).join("checkpoints/latest").exists() {
+    while !run_dir(id).join(name).exists() {
         if child.try_wait().unwrap().is_some() {
             let out = child.wait_with_output().unwrap();
             panic!(
-                "the launcher ended ({:?}) before the first checkpoint: {}\n{}",
+                "the launcher ended ({:?}) before {name}: {}\n{}",
                 out.status.code(),
                 texts(&out).1,
                 tests::run_logs(&run_dir(id))
@@ -126,10 +131,7 @@ fn await_first_checkpoint(child: std::process::Child, id: &str) -> std::process:
         }
         if start.elapsed() > Duration::from_secs(120) {
             kill_run(&mut child, id);
-            panic!(
-                "no checkpoint within 2 min\n{}",
-                tests::run_logs(&run_dir(id))
-            );
+            panic!("no {name} within 2 min\n{}", tests::run_logs(&run_dir(id)));
         }
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -221,25 +223,18 @@ fn a_killed_actor_is_restarted_and_the_run_goes_on() {
 /// every process, name the dead one and exit 1.
 fn dead_process_stops_the_run(tag: &str, what: &str, name: &str) {
     let id = unique(tag);
-    let mut child = launch(
+    let child = launch(
         &id,
         &["train.total_env_steps=1000000", "algo.gradient_steps=20"],
     );
     // Killed once it has written its counters while running: they stay, whole.
-    let counters = run_dir(&id).join(format!("counters/{name}.json"));
-    let start = Instant::now();
-    while !counters.exists() {
-        if start.elapsed() > Duration::from_secs(60) {
-            kill_run(&mut child, &id);
-            panic!("{name} wrote no counters while running");
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    let counters = format!("counters/{name}.json");
+    let mut child = await_file(child, &id, &counters);
     kill_when_running(&mut child, &id, what, Duration::ZERO);
     let (code, _, stderr) = finish(child, &id);
     assert_eq!(code, Some(1), "{stderr}");
     assert!(stderr.contains(&format!("{name} died")), "{stderr}");
-    assert!(json(counters).is_object());
+    assert!(json(run_dir(&id).join(&counters)).is_object());
     for what in ["replay run", "learner run", "actor run"] {
         assert!(
             pid_of(&id, what).is_none(),
