@@ -13,9 +13,11 @@
 #   row per finished run: variant, config, method, task, seed and its figures) with
 #   docs/results/claims/<variant>/results.md (per cell: mean +- std over seeds) and
 #   docs/results/claims/compute.md (wall time per run by cell, total).
-# Committed runs (docs/results/claims/runs/) are copied into runs/claims*/ where missing, so
-# a fresh clone draws them. With --figures-only no run starts: the figures of the runs
-# there are, and the tables of the runs finished so far.
+# Committed runs are copied into runs/claims*/ where missing: the finished ones
+# (docs/results/claims/runs/), so a fresh clone draws them, and the stopped ones
+# (docs/results/claims/stopped/, compacted by `learner compact`), so the sweep goes on with
+# them. With --figures-only no run starts: the figures of the runs there are, and the
+# tables of the runs finished so far.
 # Usage: deploy/claims.sh [--variant levers|without-levers|all] [--jobs N] [--figures-only]
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -52,9 +54,10 @@ prefix() { if [ "$1" = levers ]; then echo "$2-$3"; else echo "without-levers-$2
 runs_dir() { if [ "$1" = levers ]; then echo runs/claims; else echo runs/claims-without-levers; fi; }
 steps() { if [ "$1" = levers ]; then echo 1000000; else echo 500000; fi; }
 
-# Committed runs count as finished: copied back where the sweep looks for them (their
-# report and config say so; the held-out evaluation is cached in final_eval.json).
-for d in docs/results/claims/runs/*/; do
+# Committed runs count as finished (their report and config say so; the held-out
+# evaluation is cached in final_eval.json) or as stopped (a compacted checkpoint, which
+# `train-local --resume` rebuilds): copied back where the sweep looks for them.
+for d in docs/results/claims/runs/*/ docs/results/claims/stopped/*/; do
   [ -d "$d" ] || continue
   name=$(basename "$d")
   case $name in without-levers-*) to=runs/claims-without-levers ;; *) to=runs/claims ;; esac

@@ -3,7 +3,7 @@
 //! skill per episode, and the training aids beyond the paper (an expert start, a random
 //! warm-up). Used identically by `learner train-local` and the actor process.
 
-use crate::env::{Env, EnvSpec, Observation, Outcome, MAX_TERMS};
+use crate::env::{Env, EnvSpec, Observation, Outcome, Step, MAX_TERMS};
 use crate::expert::Expert;
 use common::config::{Config, Method, Schedule, Selection};
 use common::policy::{Inputs, Policy, PolicyLayout, PolicyWeights};
@@ -305,25 +305,16 @@ pub fn run_episode(
             agent.act(&obs, fraction, &mut action)
         };
         let s = env.step(&action);
-        let mut t = Transition {
-            reward: s.reward,
-            terms: s.terms,
-            terminal: s.outcome.is_terminal() || (timeout_terminal && s.outcome.is_truncated()),
-            truncated: s.outcome.is_truncated() && !timeout_terminal,
+        let t = transition(
+            &obs,
+            &action,
             acting,
-            last: s.outcome.is_done(),
-            generation: id.generation,
-            actor: id.actor,
-            episode: id.episode,
+            &s,
+            timeout_terminal,
+            id,
             step,
-            ..Transition::default()
-        };
-        fill(&mut t.state, &obs.state);
-        fill(&mut t.z, &obs.z);
-        fill(&mut t.action, &action);
-        fill(&mut t.next_state, &s.obs.state);
-        fill(&mut t.next_z, &s.obs.z);
-        t.skill = *agent.skill();
+            agent.skill(),
+        );
         emit(&t, agent);
         summary.length += 1;
         summary.reward += s.reward as f64;
@@ -353,4 +344,74 @@ pub fn run_episode(
         }
     }
     summary
+}
+
+/// Step `step` of episode `id`: `action` (taken by `acting`) from `obs` led to `s`.
+#[allow(clippy::too_many_arguments)]
+fn transition(
+    obs: &Observation,
+    action: &[f32],
+    acting: Acting,
+    s: &Step,
+    timeout_terminal: bool,
+    id: EpisodeId,
+    step: u32,
+    skill: &[f32; SKILL_DIM],
+) -> Transition {
+    let mut t = Transition {
+        reward: s.reward,
+        terms: s.terms,
+        terminal: s.outcome.is_terminal() || (timeout_terminal && s.outcome.is_truncated()),
+        truncated: s.outcome.is_truncated() && !timeout_terminal,
+        acting,
+        last: s.outcome.is_done(),
+        generation: id.generation,
+        actor: id.actor,
+        episode: id.episode,
+        step,
+        skill: *skill,
+        ..Transition::default()
+    };
+    fill(&mut t.state, &obs.state);
+    fill(&mut t.z, &obs.z);
+    fill(&mut t.action, action);
+    fill(&mut t.next_state, &s.obs.state);
+    fill(&mut t.next_z, &s.obs.z);
+    t
+}
+
+/// Plays episode `id` again from reset `seed` with the actions it took (`actions`, one
+/// `action_dim` row per step, taken by `acting`) and its skill: its plain transitions, as
+/// [`run_episode`] handed them out (the env is deterministic given the seed and actions).
+/// Stops early if the episode ends before the actions do.
+pub fn replay_episode(
+    env: &mut dyn Env,
+    seed: u64,
+    id: EpisodeId,
+    skill: &[f32; SKILL_DIM],
+    acting: &[Acting],
+    actions: &[f32],
+) -> Vec<Transition> {
+    let mut obs = env.reset(seed);
+    let timeout_terminal = env.spec().timeout_terminal;
+    let dim = env.spec().action_dim;
+    let mut out = Vec::with_capacity(acting.len());
+    for (step, (&who, action)) in acting.iter().zip(actions.chunks_exact(dim)).enumerate() {
+        let s = env.step(action);
+        out.push(transition(
+            &obs,
+            action,
+            who,
+            &s,
+            timeout_terminal,
+            id,
+            step as u32,
+            skill,
+        ));
+        if s.outcome.is_done() {
+            break;
+        }
+        obs = s.obs;
+    }
+    out
 }

@@ -67,6 +67,16 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Shrink a stopped train-local run to keep or move it: its latest checkpoint's replay
+    /// becomes the episodes' actions (~21 bytes per env step instead of 704), from which
+    /// `train-local --resume` plays them again, bit for bit; older checkpoints are deleted.
+    Compact {
+        /// runs/<run-id>
+        run_dir: PathBuf,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
     /// Check that a run can be resumed (its config, latest checkpoint and CSVs) and print
     /// the process generation each actor goes on with, one per line; exit 2 if not.
     ResumeCheck {
@@ -226,6 +236,22 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             })?;
             print!("{}", std::fs::read_to_string(&table)?);
             eprintln!("[sweep] results in {}", table.display());
+        }
+        Command::Compact { run_dir, json } => {
+            let r = crate::compact::compact(&run_dir)?;
+            if json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!(
+                    "{}: {} transitions, {} episodes kept as actions and {} as transitions; replay {:.1} MB -> {:.1} MB",
+                    r.checkpoint.display(),
+                    r.transitions,
+                    r.replayed_episodes,
+                    r.raw_episodes,
+                    r.bytes_before as f64 / 1e6,
+                    r.bytes_after as f64 / 1e6
+                );
+            }
         }
         Command::ResumeCheck { run_dir, set } => {
             let cfg = run_dir::resume_config(&run_dir, &set)?;

@@ -1,6 +1,6 @@
 //! The learner around the learning core (the `learning` crate: networks, losses, updates).
 //! The runtime: `trainer` (the gradient steps of each episode end, metrics, evaluation
-//! with `evaluation`, checkpoints with `checkpoint`, the run directory with `run_dir`,
+//! with `evaluation`, checkpoints with `checkpoint` (compacted with `compact`), the run directory with `run_dir`,
 //! TensorBoard with `tensorboard`), fed by `train_local` in one process or by the
 //! distributed learner `runtime` over IPC; it never touches loss math. The tools: `sweep`
 //! and `results`, `plot`, `progress`, `bench`, `torch_check`, `cli`.
@@ -8,6 +8,7 @@
 pub mod bench;
 pub mod checkpoint;
 pub mod cli;
+pub mod compact;
 pub mod demos;
 pub mod evaluation;
 pub mod metrics;

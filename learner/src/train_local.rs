@@ -23,6 +23,7 @@ pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result
     let (mut trainer, mut replay, mut replay_rng, mut pending) = if resume {
         // A run another process still writes is refused before its checkpoint is judged.
         common::run_lock::lock(run_dir)?;
+        crate::compact::expand(cfg, run_dir)?;
         let checkpoint = Trainer::read_checkpoint(cfg, run_dir)?;
         let bad = |e: anyhow::Error| BadInput(format!("{e:#}"));
         let snapshot = replay::snapshot::read(&checkpoint.dir.join("replay.bin")).map_err(bad)?;
@@ -205,7 +206,7 @@ impl Pending {
         Self::read(runtime).is_ok_and(|p| p.episode.is_some())
     }
 
-    fn read(value: &serde_json::Value) -> anyhow::Result<Self> {
+    pub(crate) fn read(value: &serde_json::Value) -> anyhow::Result<Self> {
         Ok(match value {
             serde_json::Value::Null => Self::default(),
             v => serde_json::from_value(v.clone())?,

@@ -235,6 +235,14 @@ impl Trainer {
             .map_err(|e| BadInput(format!("{}: {e}", state_path.display())))?;
         let (learner, counters) =
             load_learner(cfg, &dir.join("learner.safetensors")).map_err(bad)?;
+        if !dir.join("replay.bin").exists() && dir.join(crate::compact::LOG).exists() {
+            return Err(BadInput(format!(
+                "{}: compacted by `learner compact`: `learner train-local --resume {}` rebuilds its replay and goes on",
+                dir.display(),
+                run_dir.display()
+            ))
+            .into());
+        }
         replay::snapshot::check(&dir.join("replay.bin")).map_err(bad)?;
         let spec = env::make(cfg.run.task, &cfg.env).spec().clone();
         let prefix = |name: &str, header: Option<&[&str]>, rows: u64| {

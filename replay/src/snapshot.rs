@@ -13,7 +13,7 @@ use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"EBEREPL2";
 /// Bytes per transition in the file.
-const RECORD: usize =
+pub const RECORD: usize =
     4 * (2 * MAX_STATE + MAX_ACTION + 2 * MAX_Z + SKILL_DIM + MAX_TERMS + 1) + 4 + 3 * 4 + 4;
 
 /// Bytes before the first transition: magic, count, the stream's state, the cut.
@@ -46,7 +46,8 @@ fn put_f32s(out: &mut Vec<u8>, xs: &[f32]) {
     }
 }
 
-fn encode(t: &Transition, out: &mut Vec<u8>) {
+/// Appends `t` as the file stores it ([`RECORD`] bytes).
+pub fn encode(t: &Transition, out: &mut Vec<u8>) {
     put_f32s(out, &t.state);
     put_f32s(out, &t.next_state);
     put_f32s(out, &t.action);
@@ -83,7 +84,8 @@ fn take_u32(bytes: &mut &[u8]) -> u32 {
     x
 }
 
-fn decode(mut b: &[u8]) -> Option<Transition> {
+/// The transition of one [`RECORD`]; `None` if its flags are corrupt.
+pub fn decode(mut b: &[u8]) -> Option<Transition> {
     let state = take_f32s(&mut b);
     let next_state = take_f32s(&mut b);
     let action = take_f32s(&mut b);

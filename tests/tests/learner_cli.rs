@@ -554,19 +554,65 @@ fn the_learnable_profile_resumes_exactly() {
         "the demonstrations' stream is saved"
     );
     std::fs::write(part.join("checkpoints/latest"), "0000000002").unwrap();
-    let out = resume(&part, &[]);
-    assert!(out.status.success(), "{}", texts(&out).1);
-    tests::assert_same_files(
-        &part,
-        &full,
-        &[
-            "episodes.csv",
-            "updates.csv",
-            "eval.csv",
-            "checkpoint.safetensors",
-        ],
-        "the learnable profile resumed from episode 2 against the run that never stopped",
+    // The same checkpoint compacted (another one beside it, which goes).
+    let compacted = runs.join("compacted");
+    tests::copy_dir(&part, &compacted);
+    tests::copy_dir(
+        &full.join("checkpoints/0000000004"),
+        &compacted.join("checkpoints/0000000004"),
     );
+    let out = run(
+        {
+            let mut c = bin("learner");
+            c.args(["compact", "--json"]).arg(&compacted);
+            c
+        },
+        LIMIT,
+    );
+    assert!(out.status.success(), "{}", texts(&out).1);
+    let report: serde_json::Value = serde_json::from_str(&texts(&out).0).unwrap();
+    let replayed = report["replayed_episodes"].as_u64().unwrap();
+    assert!(replayed >= 2, "{report}");
+    assert!(
+        report["bytes_after"].as_u64().unwrap() * 10 < report["bytes_before"].as_u64().unwrap(),
+        "{report}"
+    );
+    let kept = compacted.join("checkpoints/0000000002");
+    assert!(!kept.join("replay.bin").exists() && kept.join("replay.log.gz").exists());
+    assert!(!compacted.join("checkpoints/0000000004").exists());
+    // The distributed runtime's reader names it and what goes on with it.
+    let mut c = bin("learner");
+    c.arg("resume-check").arg(&compacted);
+    let out = run(c, LIMIT);
+    assert_eq!(out.status.code(), Some(2), "{}", texts(&out).1);
+    assert!(texts(&out).1.contains("compacted"), "{}", texts(&out).1);
+    // Physics that play the episodes out differently (here a changed finger force) are
+    // refused before anything is written.
+    let changed = runs.join("changed");
+    tests::copy_dir(&compacted, &changed);
+    let out = resume(&changed, &["--set", "env.finger_force=4.0"]);
+    let stderr = texts(&out).1;
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("replay.log.gz") && stderr.contains("plays out differently"),
+        "{stderr}"
+    );
+    assert!(!changed.join("checkpoints/0000000002/replay.bin").exists());
+    for dir in [&part, &compacted] {
+        let out = resume(dir, &[]);
+        assert!(out.status.success(), "{}", texts(&out).1);
+        tests::assert_same_files(
+            dir,
+            &full,
+            &[
+                "episodes.csv",
+                "updates.csv",
+                "eval.csv",
+                "checkpoint.safetensors",
+            ],
+            "the learnable profile resumed from episode 2 (a full and a compacted checkpoint) against the run that never stopped",
+        );
+    }
     let episodes = std::fs::read_to_string(full.join("episodes.csv")).unwrap();
     assert!(episodes.lines().count() > 3, "{episodes}");
 }
