@@ -68,7 +68,7 @@ pub enum Command {
         json: bool,
     },
     /// Shrink a stopped train-local run to keep or move it: its latest checkpoint's replay
-    /// becomes the episodes' actions (~21 bytes per env step instead of 704), from which
+    /// becomes the episodes' actions (~19 bytes per env step instead of 704), from which
     /// `train-local --resume` plays them again, bit for bit; older checkpoints are deleted.
     Compact {
         /// runs/<run-id>

@@ -1,7 +1,7 @@
 //! Compacted checkpoints (`learner compact`): the replay of a train-local checkpoint kept
 //! as the episodes in it were acted instead of transition by transition. An episode's
 //! reset seed follows from the master seed and its index and the env is deterministic, so
-//! its actions, who took them and its skill are all it takes to play it again: ~21 bytes
+//! its actions, who took them and its skill are all it takes to play it again: ~19 bytes
 //! per env step instead of `replay.bin`'s 704. `train-local --resume` rebuilds
 //! `replay.bin` from the log before it reads the checkpoint, so the run goes on exactly as
 //! from the full one.
