@@ -13,7 +13,7 @@
 //! machine) is refused rather than trained on.
 
 use crate::train_local::Pending;
-use crate::trainer::ResumeState;
+use crate::trainer::Trainer;
 use actor::acting::replay_episode;
 use actor::env::{self, Env};
 use anyhow::Context;
@@ -110,25 +110,19 @@ fn acted(cfg: &Config, env: &mut dyn Env, ts: &[Transition]) -> Option<Acted> {
     (replay(cfg, env, &a) == ts).then_some(a)
 }
 
-/// The config of the run in `run_dir` and its latest checkpoint, refused unless
-/// train-local wrote it.
+/// The config of the run in `run_dir` and its latest checkpoint (checked as a resume checks
+/// it), refused unless train-local wrote it.
 fn train_local_checkpoint(run_dir: &Path) -> anyhow::Result<(Config, PathBuf)> {
     let cfg = crate::run_dir::resume_config(run_dir, &[])?;
-    let dir = checkpoints::latest(run_dir)?;
-    checkpoints::verify_sums(&dir.join(checkpoints::SUMS))?;
-    let path = dir.join("resume.json");
-    let text =
-        std::fs::read_to_string(&path).map_err(|e| BadInput(format!("{}: {e}", path.display())))?;
-    let state: ResumeState =
-        serde_json::from_str(&text).map_err(|e| BadInput(format!("{}: {e}", path.display())))?;
-    if Pending::read(&state.runtime).is_err() {
+    let checkpoint = Trainer::read_checkpoint(&cfg, run_dir)?;
+    if Pending::read(&checkpoint.state.runtime).is_err() {
         return Err(BadInput(format!(
             "{}: runtime: not a train-local checkpoint (only those can be compacted)",
-            path.display()
+            checkpoint.dir.join("resume.json").display()
         ))
         .into());
     }
-    Ok((cfg, dir))
+    Ok((cfg, checkpoint.dir))
 }
 
 /// Compacts the latest checkpoint of the train-local run in `run_dir` (which no process
@@ -137,9 +131,6 @@ pub fn compact(run_dir: &Path) -> anyhow::Result<Compacted> {
     common::run_lock::lock(run_dir)?;
     let (cfg, dir) = train_local_checkpoint(run_dir)?;
     let (bin, log) = (dir.join("replay.bin"), dir.join(LOG));
-    if !bin.exists() && log.exists() {
-        return Err(BadInput(format!("{}: already compacted", dir.display())).into());
-    }
     let snap = snapshot::read(&bin).map_err(|e| BadInput(format!("{e:#}")))?;
     let mut env = env::make(cfg.run.task, &cfg.env);
     let mut groups = Vec::new();
