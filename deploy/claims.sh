@@ -17,19 +17,24 @@
 # (docs/results/claims/runs/), so a fresh clone draws them, and the stopped ones
 # (docs/results/claims/stopped/, compacted by `learner compact`), so the sweep goes on with
 # them. With --figures-only no run starts: the figures of the runs there are, and the
-# tables of the runs finished so far.
+# tables of the runs finished so far. The runs load target/mkl-any-vendor.so, so that MKL
+# chooses its kernels by the CPU's features on any vendor (1.3-1.5x faster on an AMD CPU,
+# deploy/mkl-any-vendor.c); --mkl-dispatch vendor leaves MKL's own choice.
 # Usage: deploy/claims.sh [--variant levers|without-levers|all] [--jobs N] [--figures-only]
+#                         [--mkl-dispatch features|vendor]
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 variant=all
 jobs=2
 train=1
+mkl=features
 while [ $# -gt 0 ]; do
   case $1 in
     --variant) variant=${2:?--variant needs a value}; shift 2 ;;
     --jobs) jobs=${2:?--jobs needs a number}; shift 2 ;;
     --figures-only) train=0; shift ;;
-    *) echo "claims.sh: unknown argument $1 (expected --variant V, --jobs N or --figures-only)" >&2; exit 2 ;;
+    --mkl-dispatch) mkl=${2:?--mkl-dispatch needs a value}; shift 2 ;;
+    *) echo "claims.sh: unknown argument $1 (expected --variant V, --jobs N, --figures-only or --mkl-dispatch D)" >&2; exit 2 ;;
   esac
 done
 case $variant in
@@ -39,6 +44,11 @@ case $variant in
   *) echo "claims.sh: --variant: expected levers, without-levers or all, got $variant" >&2; exit 2 ;;
 esac
 [[ $jobs =~ ^[1-9][0-9]*$ ]] || { echo "claims.sh: --jobs: expected a positive integer, got $jobs" >&2; exit 2; }
+case $mkl in
+  features) preload=(env "LD_PRELOAD=$root/target/mkl-any-vendor.so${LD_PRELOAD:+:$LD_PRELOAD}") ;;
+  vendor) preload=() ;;
+  *) echo "claims.sh: --mkl-dispatch: expected features or vendor, got $mkl" >&2; exit 2 ;;
+esac
 
 "$root/deploy/bootstrap.sh" >&2
 cd "$root"
@@ -82,7 +92,7 @@ for v in "${variants[@]}"; do
   sweep=("$learner" sweep "${args[@]}" --seeds 1,2,3 --out "$(runs_dir "$v")"
     --set "train.total_env_steps=$(steps "$v")")
   if [ "$train" = 1 ]; then
-    "${sweep[@]}" --jobs "$jobs"
+    "${preload[@]}" "${sweep[@]}" --jobs "$jobs"
   fi
   # The results table of the runs finished so far (all of them after a whole sweep).
   "${sweep[@]}" --report-only >/dev/null || echo "[claims] $(runs_dir "$v"): no results table (above: why)" >&2

@@ -11,3 +11,10 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 cargo fmt --all -- --check
 cargo test --release --workspace --locked "$@"
+if [ $# -eq 0 ]; then
+  # With MKL's kernels chosen by CPU features (deploy/mkl-any-vendor.c, as deploy/claims.sh
+  # trains): the fast path still matches the reference, and runs are still deterministic.
+  LD_PRELOAD=$root/target/mkl-any-vendor.so cargo test --release --workspace --locked --test gradients
+  LD_PRELOAD=$root/target/mkl-any-vendor.so cargo test --release --workspace --locked \
+    --test learning checkpoints_restore_the_learner_and_runs_are_deterministic
+fi
