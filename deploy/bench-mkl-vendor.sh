@@ -8,17 +8,8 @@
 # Usage: deploy/bench-mkl-vendor.sh [--steps N] [--repeat R]
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-steps=300
-repeat=5
-while [ $# -gt 0 ]; do
-  case $1 in
-    --steps) steps=${2:?--steps needs a number}; shift 2 ;;
-    --repeat) repeat=${2:?--repeat needs a number}; shift 2 ;;
-    *) echo "bench-mkl-vendor.sh: unknown argument $1 (expected --steps N or --repeat R)" >&2; exit 2 ;;
-  esac
-done
-[[ $steps =~ ^[1-9][0-9]*$ ]] || { echo "bench-mkl-vendor.sh: --steps: expected a positive integer, got $steps" >&2; exit 2; }
-[[ $repeat =~ ^[1-9][0-9]*$ ]] || { echo "bench-mkl-vendor.sh: --repeat: expected a positive integer, got $repeat" >&2; exit 2; }
+source "$root/deploy/bench-args.sh"
+bench_args bench-mkl-vendor.sh 300 "$@"
 
 "$root/deploy/bootstrap.sh" >&2
 cd "$root"

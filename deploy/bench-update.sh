@@ -11,17 +11,8 @@
 # Usage: deploy/bench-update.sh [--steps N] [--repeat R]
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-steps=1000
-repeat=5
-while [ $# -gt 0 ]; do
-  case $1 in
-    --steps) steps=${2:?--steps needs a number}; shift 2 ;;
-    --repeat) repeat=${2:?--repeat needs a number}; shift 2 ;;
-    *) echo "bench-update.sh: unknown argument $1 (expected --steps N or --repeat R)" >&2; exit 2 ;;
-  esac
-done
-[[ $steps =~ ^[1-9][0-9]*$ ]] || { echo "bench-update.sh: --steps: expected a positive integer, got $steps" >&2; exit 2; }
-[[ $repeat =~ ^[1-9][0-9]*$ ]] || { echo "bench-update.sh: --repeat: expected a positive integer, got $repeat" >&2; exit 2; }
+source "$root/deploy/bench-args.sh"
+bench_args bench-update.sh 1000 "$@"
 cache=${EBE_CACHE:-$HOME/.cache/ebe-ac}
 full=$cache/torch-full-2.13.0
 anchor=$root/deploy/pytorch_sac_update.py

@@ -28,12 +28,14 @@ variant=all
 jobs=2
 train=1
 mkl=features
+# The value after a flag, or exit 2 naming the flag and what it needs.
+value() { [[ -n $3 ]] || { echo "claims.sh: $1 needs $2" >&2; exit 2; }; }
 while [ $# -gt 0 ]; do
   case $1 in
-    --variant) variant=${2:?--variant needs a value}; shift 2 ;;
-    --jobs) jobs=${2:?--jobs needs a number}; shift 2 ;;
+    --variant) value "$1" "a value" "${2:-}"; variant=$2; shift 2 ;;
+    --jobs) value "$1" "a number" "${2:-}"; jobs=$2; shift 2 ;;
     --figures-only) train=0; shift ;;
-    --mkl-dispatch) mkl=${2:?--mkl-dispatch needs a value}; shift 2 ;;
+    --mkl-dispatch) value "$1" "a value" "${2:-}"; mkl=$2; shift 2 ;;
     *) echo "claims.sh: unknown argument $1 (expected --variant V, --jobs N, --figures-only or --mkl-dispatch D)" >&2; exit 2 ;;
   esac
 done

@@ -238,3 +238,30 @@ fn the_launcher_refuses_bad_input_before_starting_anything() {
     std::fs::remove_dir_all(&existing_dir).ok();
     std::fs::remove_dir_all(unfinished).ok();
 }
+
+#[test]
+fn the_benchmark_and_claims_scripts_refuse_bad_flags_before_setting_up() {
+    let root = tests::workspace_root();
+    for (line, needle) in [
+        ("bench-update.sh --steps", "--steps needs a number"),
+        ("bench-update.sh --repeat 0", "--repeat: expected"),
+        ("bench-mkl-vendor.sh --steps x", "--steps: expected"),
+        ("bench-mkl-vendor.sh --bogus", "unknown argument --bogus"),
+        ("claims.sh --jobs", "--jobs needs a number"),
+        ("claims.sh --variant x", "--variant: expected"),
+        ("claims.sh --mkl-dispatch y", "--mkl-dispatch: expected"),
+    ] {
+        let mut words = line.split(' ');
+        let script = root.join("deploy").join(words.next().unwrap());
+        let mut c = std::process::Command::new(script);
+        c.args(words).current_dir(&root);
+        let out = run(c, LIMIT);
+        let (_, stderr) = texts(&out);
+        assert_eq!(out.status.code(), Some(2), "{line}: {stderr}");
+        assert!(stderr.contains(needle), "{line}: {stderr}");
+        assert!(
+            !stderr.contains("[bootstrap]"),
+            "{line}: set-up not started: {stderr}"
+        );
+    }
+}
