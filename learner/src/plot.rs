@@ -132,9 +132,7 @@ fn smooth(v: &[(f64, f64)], window: usize) -> Vec<(f64, f64)> {
 type Extract<'a> = &'a dyn Fn(&RunData) -> Vec<(f64, f64)>;
 
 /// The curve of each group: every run's series (from `extract`, against env steps or
-/// episodes), held from each point to the next and averaged over the runs that reach each
-/// grid point; a run that ends early drops out where it ends (the legend says so). The band
-/// is clipped to `bounds`.
+/// episodes), averaged by [`average`].
 fn curves(groups: &[Group], x: XAxis, extract: Extract, bounds: Bounds) -> Vec<Curve> {
     let mut out = Vec::new();
     for g in groups {
@@ -160,30 +158,40 @@ fn curves(groups: &[Group], x: XAxis, extract: Extract, bounds: Bounds) -> Vec<C
             })
             .filter(|s| !s.is_empty())
             .collect();
-        let end = runs.iter().map(|s| s[s.len() - 1].0).fold(0.0, f64::max);
-        let mut c = Curve {
-            x: Vec::new(),
-            mean: Vec::new(),
-            band: Vec::new(),
-        };
-        for k in 0..=GRID {
-            let at = end * k as f64 / GRID as f64;
-            let vals: Vec<f64> = runs
-                .iter()
-                .filter(|s| s[0].0 <= at && at <= s[s.len() - 1].0)
-                .map(|s| s[s.partition_point(|p| p.0 <= at) - 1].1)
-                .collect();
-            if vals.is_empty() {
-                continue;
-            }
-            let (m, sd) = crate::results::mean_std(&vals);
-            c.x.push(at);
-            c.mean.push(m);
-            c.band.push(band(m, sd, bounds));
-        }
-        out.push(c);
+        out.push(average(&runs, bounds));
     }
     out
+}
+
+/// The mean of `runs` on a grid of [`GRID`] steps up to the last run's end, each series
+/// held from each point to the next and averaged over the runs that reach each grid point.
+/// A run that ends early drops out where it ends (the legend says so); one that ends within
+/// a grid step of the last (runs of 1e6 env steps end a few steps apart, at an episode's
+/// end) still counts at the last point. The band is clipped to `bounds`.
+fn average(runs: &[Vec<(f64, f64)>], bounds: Bounds) -> Curve {
+    let end = runs.iter().map(|s| s[s.len() - 1].0).fold(0.0, f64::max);
+    let step = end / GRID as f64;
+    let mut c = Curve {
+        x: Vec::new(),
+        mean: Vec::new(),
+        band: Vec::new(),
+    };
+    for k in 0..=GRID {
+        let at = end * k as f64 / GRID as f64;
+        let vals: Vec<f64> = runs
+            .iter()
+            .filter(|s| s[0].0 <= at && at < s[s.len() - 1].0 + step)
+            .map(|s| s[s.partition_point(|p| p.0 <= at) - 1].1)
+            .collect();
+        if vals.is_empty() {
+            continue;
+        }
+        let (m, sd) = crate::results::mean_std(&vals);
+        c.x.push(at);
+        c.mean.push(m);
+        c.band.push(band(m, sd, bounds));
+    }
+    c
 }
 
 /// 1.2M, 350k, 900.
@@ -531,6 +539,25 @@ mod tests {
         assert!(close(band(0.08, 0.11, RATE), (0.0, 0.19)));
         assert!(close(band(0.95, 0.1, RATE), (0.85, 1.0)));
         assert!(close(band(-150.0, 20.0, None), (-170.0, -130.0)));
+    }
+
+    #[test]
+    fn runs_that_end_a_few_steps_apart_all_count_at_the_end_and_an_early_one_drops_out() {
+        let run = |end: f64, v: f64| vec![(0.0, v), (end, v)];
+        let c = average(&[run(1_000_008.0, 1.0), run(1_000_065.0, 0.0)], None);
+        assert_eq!(c.x.len(), GRID + 1);
+        assert!(
+            c.mean.iter().all(|&m| m == 0.5),
+            "{:?}",
+            &c.mean[GRID - 2..]
+        );
+        let c = average(&[run(500_000.0, 1.0), run(1_000_000.0, 0.0)], None);
+        assert_eq!(c.mean[GRID / 2 - 1], 0.5);
+        assert_eq!(
+            c.mean[GRID / 2 + 2],
+            0.0,
+            "the run that ended at 500k is out"
+        );
     }
 
     #[test]
