@@ -12,7 +12,9 @@
 #   each also against episodes (<fig>-episodes/), and docs/results/claims/runs.csv (a
 #   row per finished run: variant, config, method, task, seed and its figures) with
 #   docs/results/claims/<variant>/results.md (per cell: mean +- std over seeds) and
-#   docs/results/claims/compute.md (wall time per run by cell, total).
+#   docs/results/claims/compute.md (wall time per run by cell, total), and per variant
+#   docs/results/claims/<variant>/claim_statistics.md (each claim's cells and per-seed
+#   comparisons, from docs/results/claims/claim_statistics.py).
 # Committed runs are copied into runs/claims*/ where missing: the finished ones
 # (docs/results/claims/runs/), so a fresh clone draws them, and the stopped ones
 # (docs/results/claims/stopped/, compacted by `learner compact`), so the sweep goes on with
@@ -152,4 +154,11 @@ if [ -n "$header" ]; then
       printf "\nTotal: %d runs, %.1f h of run wall time (two at a time: about %.1f h on the clock).\n", runs, total / 3600, total / 7200
     }' "$table" > docs/results/claims/compute.md
   echo "[claims] docs/results/claims/compute.md" >&2
+  # The statistics each claim is judged on, per variant (docs/claims.md quotes them).
+  for v in "${variants[@]}"; do
+    out=docs/results/claims/$v/claim_statistics.md
+    [ -d "docs/results/claims/$v" ] || continue
+    python3 docs/results/claims/claim_statistics.py "$v" > "$out"
+    echo "[claims] $out" >&2
+  done
 fi

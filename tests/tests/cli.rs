@@ -265,3 +265,61 @@ fn the_benchmark_and_claims_scripts_refuse_bad_flags_before_setting_up() {
         );
     }
 }
+
+#[test]
+fn the_claim_statistics_count_a_seed_that_never_gets_there_as_never() {
+    let root = tests::workspace_root();
+    let dir = std::env::temp_dir().join(format!("claim-statistics-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("runs.csv");
+    let header = std::fs::read_to_string(root.join("docs/results/claims/runs.csv")).unwrap();
+    let mut text = header.lines().next().unwrap().to_string() + "\n";
+    let columns = text.trim().split(',').count();
+    for (method, seed, steps) in [
+        ("sac", 1, "300000"),
+        ("sac", 2, "200000"),
+        ("sac", 3, ""),
+        ("sac_z", 1, "250000"),
+        ("sac_z", 2, ""),
+        ("sac_z", 3, ""),
+    ] {
+        // variant, config, method, task, seed, then the figures (steps to success 11th).
+        let mut row = vec!["0.5".to_string(); columns];
+        row[..5].clone_from_slice(&[
+            "levers".into(),
+            format!("pick-and-lift-{method}"),
+            method.into(),
+            "pick-and-lift".into(),
+            seed.to_string(),
+        ]);
+        row[10] = steps.into();
+        row[17] = String::new();
+        row[18] = String::new();
+        text += &(row.join(",") + "\n");
+    }
+    std::fs::write(&csv, text).unwrap();
+    let script = root.join("docs/results/claims/claim_statistics.py");
+    let mut c = std::process::Command::new("python3");
+    c.arg(&script).arg("levers").arg(&csv);
+    let out = run(c, LIMIT);
+    let (stdout, stderr) = texts(&out);
+    assert!(out.status.success(), "{stderr}");
+    for line in [
+        "| SAC | 0.50 +- 0.00 (0.50, 0.50, 0.50) | 250k +- 50k, 2 of 3 (300k, 200k, never) |",
+        "- SAC+z against SAC, to eval success >= 0.5: sooner on 1, later on 1, neither gets there on 1 of 3 seeds",
+        "Not all in: DIAYN+z, DIAYN, EBE-AC(0.1), EBE-AC(0.2)+DIAYN (fewer than 3",
+    ] {
+        assert!(stdout.contains(line), "{line} in:\n{stdout}");
+    }
+    let mut c = std::process::Command::new("python3");
+    c.arg(&script).arg("both").arg(&csv);
+    let out = run(c, LIMIT);
+    let (stdout, stderr) = texts(&out);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("expected levers or without-levers, got both"),
+        "{stderr}"
+    );
+    assert!(stdout.is_empty(), "nothing written: {stdout}");
+    std::fs::remove_dir_all(&dir).ok();
+}
