@@ -71,7 +71,7 @@ def sooner(a, b, column):
     later = [s for s in both if at(pa[s]) > at(pb[s])]
     neither = [s for s in both if pa[s] is None and pb[s] is None]
     text = f"sooner on {len(first)}, later on {len(later)}"
-    return text + (f", neither gets there on {len(neither)}" if neither else "") + f" of {len(both)} seeds"
+    return text + (f", neither gets there on {len(neither)}" if neither else "") + f" of {len(both)} seed{'' if len(both) == 1 else 's'}"
 
 
 class Report:
