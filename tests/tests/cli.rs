@@ -274,7 +274,8 @@ fn the_claim_statistics_count_a_seed_that_never_gets_there_as_never() {
     let csv = dir.join("runs.csv");
     let header = std::fs::read_to_string(root.join("docs/results/claims/runs.csv")).unwrap();
     let mut text = header.lines().next().unwrap().to_string() + "\n";
-    let columns = text.trim().split(',').count();
+    let names: Vec<String> = text.trim().split(',').map(String::from).collect();
+    let column = |name: &str| names.iter().position(|n| n == name).unwrap();
     for (method, seed, steps) in [
         ("sac", 1, "300000"),
         ("sac", 2, "200000"),
@@ -283,8 +284,8 @@ fn the_claim_statistics_count_a_seed_that_never_gets_there_as_never() {
         ("sac_z", 2, ""),
         ("sac_z", 3, ""),
     ] {
-        // variant, config, method, task, seed, then the figures (steps to success 11th).
-        let mut row = vec!["0.5".to_string(); columns];
+        // variant, config, method, task, seed, then the figures.
+        let mut row = vec!["0.5".to_string(); names.len()];
         row[..5].clone_from_slice(&[
             "levers".into(),
             format!("pick-and-lift-{method}"),
@@ -292,9 +293,9 @@ fn the_claim_statistics_count_a_seed_that_never_gets_there_as_never() {
             "pick-and-lift".into(),
             seed.to_string(),
         ]);
-        row[10] = steps.into();
-        row[17] = String::new();
-        row[18] = String::new();
+        row[column("steps_to_half_success")] = steps.into();
+        row[column("steps_to_range2")] = String::new();
+        row[column("steps_to_range3")] = String::new();
         text += &(row.join(",") + "\n");
     }
     std::fs::write(&csv, text).unwrap();

@@ -66,7 +66,10 @@ def sooner(a, b, column):
     after b, and neither does."""
     pa, pb = to_mark(a, column), to_mark(b, column)
     both = sorted(set(pa) & set(pb))
-    at = lambda v: float("inf") if v is None else v  # noqa: E731
+
+    def at(v):
+        return float("inf") if v is None else v
+
     first = [s for s in both if at(pa[s]) < at(pb[s])]
     later = [s for s in both if at(pa[s]) > at(pb[s])]
     neither = [s for s in both if pa[s] is None and pb[s] is None]
