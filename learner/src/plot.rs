@@ -214,17 +214,26 @@ const DRAG_RANGES: &[Mark] = &[
     (crate::results::DRAG_RANGE_BOUNDS[1], "range 3: > 0"),
 ];
 
+/// The x-axis end all panels of a chart share: the last point of any curve (1 if none), so
+/// the panels line up and one without data still shows the runs' span.
+fn shared_x_end<'a>(panels: impl IntoIterator<Item = &'a [Curve]>) -> f64 {
+    panels
+        .into_iter()
+        .flatten()
+        .filter_map(|c| c.x.last().copied())
+        .fold(1.0, f64::max)
+}
+
+/// One panel of `curves` from 0 to `x_max`; without any point it says so (runs written
+/// before a column existed, or without evaluations).
 fn panel(
     area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
     title: &str,
     x_axis: XAxis,
+    x_max: f64,
     curves: &[Curve],
     marks: &[Mark],
 ) -> anyhow::Result<()> {
-    let x_max = curves
-        .iter()
-        .filter_map(|c| c.x.last().copied())
-        .fold(1.0, f64::max);
     let lo = curves
         .iter()
         .flat_map(|c| c.band.iter().map(|b| b.0))
@@ -254,6 +263,13 @@ fn panel(
         .x_label_formatter(&|v| short(*v))
         .label_style(("sans-serif", 14))
         .draw()?;
+    if curves.iter().all(|c| c.x.is_empty()) {
+        chart.draw_series(std::iter::once(Text::new(
+            "no data in these runs",
+            (0.35 * x_max, 0.5 * (lo + hi)),
+            ("sans-serif", 16).into_font().color(&BLACK.mix(0.6)),
+        )))?;
+    }
     for (i, c) in curves.iter().enumerate() {
         let color = Palette99::pick(i).to_rgba();
         if c.band.iter().any(|(lo, hi)| hi > lo) {
@@ -356,8 +372,9 @@ fn chart(
     let root = root.titled(title, ("sans-serif", 22))?;
     let (plots, key) = root.split_vertically(height - 30 - legend_height(labels.len()));
     let parts = plots.split_evenly((1, panels.len()));
+    let x_max = shared_x_end(panels.iter().map(|p| p.1.as_slice()));
     for ((name, curves, marks), area) in panels.iter().zip(parts.iter()) {
-        panel(area, name, x, curves, marks)?;
+        panel(area, name, x, x_max, curves, marks)?;
     }
     legend(&key, labels)?;
     root.present()?;
@@ -558,6 +575,22 @@ mod tests {
             0.0,
             "the run that ended at 500k is out"
         );
+    }
+
+    #[test]
+    fn panels_share_the_x_end_and_one_without_data_gets_it_too() {
+        let curve = |end: f64| average(&[vec![(0.0, 1.0), (end, 1.0)]], None);
+        let (eval, episodes, missing) =
+            ([curve(40_000.0)], [curve(60_000.0)], [average(&[], None)]);
+        assert!(
+            missing[0].x.is_empty(),
+            "a column no run has gives an empty curve"
+        );
+        assert_eq!(
+            shared_x_end([&eval[..], &episodes[..], &missing[..]]),
+            60_000.0
+        );
+        assert_eq!(shared_x_end([&missing[..]]), 1.0, "no data at all");
     }
 
     #[test]
