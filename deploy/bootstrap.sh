@@ -39,7 +39,3 @@ fi
 log "building the workspace (release)"
 cd "$root"
 cargo build --release --workspace --locked
-# MKL's kernels by CPU features rather than vendor, for LD_PRELOAD (deploy/mkl-any-vendor.c).
-if [ deploy/mkl-any-vendor.c -nt target/mkl-any-vendor.so ]; then
-  gcc -shared -fPIC -O2 -o target/mkl-any-vendor.so deploy/mkl-any-vendor.c
-fi

@@ -19,9 +19,10 @@
 # (docs/results/claims/runs/), so a fresh clone draws them, and the stopped ones
 # (docs/results/claims/stopped/, compacted by `learner compact`), so the sweep goes on with
 # them. With --figures-only no run starts: the figures of the runs there are, and the
-# tables of the runs finished so far. The runs load target/mkl-any-vendor.so, so that MKL
-# chooses its kernels by the CPU's features on any vendor (1.3-1.5x faster on an AMD CPU,
-# deploy/mkl-any-vendor.c); --mkl-dispatch vendor leaves MKL's own choice.
+# tables of the runs finished so far. MKL chooses its kernels by the CPU's features on any
+# vendor, as in every binary (learning/src/kernels.rs); --mkl-dispatch vendor gives MKL its
+# own vendor check back (EBE_MKL_DISPATCH=vendor: slower on AMD, rounds as before 2026-12-25's
+# builds did without the preloaded library).
 # Usage: deploy/claims.sh [--variant levers|without-levers|all] [--jobs N] [--figures-only]
 #                         [--mkl-dispatch features|vendor]
 set -euo pipefail
@@ -49,8 +50,8 @@ case $variant in
 esac
 [[ $jobs =~ ^[1-9][0-9]*$ ]] || { echo "claims.sh: --jobs: expected a positive integer, got $jobs" >&2; exit 2; }
 case $mkl in
-  features) preload=(env "LD_PRELOAD=$root/target/mkl-any-vendor.so${LD_PRELOAD:+:$LD_PRELOAD}") ;;
-  vendor) preload=() ;;
+  features) dispatch=() ;;
+  vendor) dispatch=(env EBE_MKL_DISPATCH=vendor) ;;
   *) echo "claims.sh: --mkl-dispatch: expected features or vendor, got $mkl" >&2; exit 2 ;;
 esac
 
@@ -96,7 +97,7 @@ for v in "${variants[@]}"; do
   sweep=("$learner" sweep "${args[@]}" --seeds 1,2,3 --out "$(runs_dir "$v")"
     --set "train.total_env_steps=$(steps "$v")")
   if [ "$train" = 1 ]; then
-    "${preload[@]}" "${sweep[@]}" --jobs "$jobs"
+    "${dispatch[@]}" "${sweep[@]}" --jobs "$jobs"
   fi
   # The results table of the runs finished so far (all of them after a whole sweep).
   "${sweep[@]}" --report-only >/dev/null || echo "[claims] $(runs_dir "$v"): no results table (above: why)" >&2

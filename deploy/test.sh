@@ -12,9 +12,10 @@ cd "$root"
 cargo fmt --all -- --check
 cargo test --release --workspace --locked "$@"
 if [ $# -eq 0 ]; then
-  # With MKL's kernels chosen by CPU features (deploy/mkl-any-vendor.c, as deploy/claims.sh
-  # trains): the fast path still matches the reference, and runs are still deterministic.
-  LD_PRELOAD=$root/target/mkl-any-vendor.so cargo test --release --workspace --locked --test gradients
-  LD_PRELOAD=$root/target/mkl-any-vendor.so cargo test --release --workspace --locked \
+  # With MKL's own vendor check (its other kernels on a CPU not Intel's; the default picks
+  # them by CPU features, learning/src/kernels.rs): the fast path still matches the
+  # reference, and runs are still deterministic.
+  EBE_MKL_DISPATCH=vendor cargo test --release --workspace --locked --test gradients
+  EBE_MKL_DISPATCH=vendor cargo test --release --workspace --locked \
     --test learning checkpoints_restore_the_learner_and_runs_are_deterministic
 fi

@@ -1,7 +1,8 @@
-//! Links this crate's binaries and tests with an rpath to libtorch (`build/libtorch_rpath.rs`).
+//! Links this crate's binaries and tests to libtorch: its rpath, and MKL's kernels chosen
+//! by CPU features (`build/libtorch_rpath.rs`).
 
 include!("../build/libtorch_rpath.rs");
 
 fn main() {
-    rpath_to_libtorch();
+    link_libtorch();
 }

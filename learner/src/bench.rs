@@ -18,6 +18,8 @@ pub struct UpdateBench {
     pub act: usize,
     pub us_per_step: f64,
     pub steps_per_s: f64,
+    /// The CPU and the kernels the products ran on.
+    pub kernels: learning::kernels::KernelPath,
 }
 
 pub fn bench_update(cfg: &Config, steps: u32, warmup: u32) -> UpdateBench {
@@ -53,5 +55,6 @@ pub fn bench_update(cfg: &Config, steps: u32, warmup: u32) -> UpdateBench {
         act: dims.action,
         us_per_step: s / steps as f64 * 1e6,
         steps_per_s: steps as f64 / s,
+        kernels: learning::kernels::KernelPath::detect(),
     }
 }

@@ -361,9 +361,17 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 println!("{}", serde_json::to_string(&info)?);
             } else {
                 println!(
-                    "libtorch at {}: {} thread(s), mkl {}, cuda {}, matmul error {:.2e}",
-                    info.libtorch_lib, info.threads, info.has_mkl, info.cuda, info.matmul_error
+                    "libtorch at {}: {} thread(s), mkl {}, cuda {}, matmul error {:.2e}\n{}",
+                    info.libtorch_lib,
+                    info.threads,
+                    info.has_mkl,
+                    info.cuda,
+                    info.matmul_error,
+                    info.kernels.summary()
                 );
+                if let Some(warning) = info.kernels.warning() {
+                    eprintln!("warning: {warning}");
+                }
             }
         }
     }

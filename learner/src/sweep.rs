@@ -370,6 +370,27 @@ fn wall_seconds(dir: &Path) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
+/// The CPUs a run ran on, from its report's segments ("" for a report from before they
+/// were recorded), e.g. "AMD EPYC 9R45" or "AMD EPYC 9R14 + Intel Xeon 8488C".
+fn cpus(dir: &Path) -> String {
+    let report = std::fs::read_to_string(dir.join("report.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+    let mut models: Vec<String> = Vec::new();
+    for segment in report
+        .iter()
+        .flat_map(|r| r["segments"].as_array().into_iter().flatten())
+    {
+        if let Some(model) = segment["kernels"]["cpu_model"].as_str() {
+            let model = model.replace(',', " ");
+            if !models.contains(&model) {
+                models.push(model);
+            }
+        }
+    }
+    models.join(" + ")
+}
+
 /// One run's figures in the results table.
 struct RunRow {
     seed: u64,
@@ -388,7 +409,7 @@ fn report(
     unfinished: &[String],
 ) -> anyhow::Result<PathBuf> {
     let mut csv = String::from(
-        "config,method,task,seed,env_steps,wall_s,heldout_success,heldout_return,final_eval_success,steps_to_half_success,success_auc,paper_return_last10,reaching_per_step_last10,grasping_per_step_last10,moving_per_step_last10,closest_distance_last10,steps_to_range2,steps_to_range3\n",
+        "config,method,task,seed,env_steps,wall_s,heldout_success,heldout_return,final_eval_success,steps_to_half_success,success_auc,paper_return_last10,reaching_per_step_last10,grasping_per_step_last10,moving_per_step_last10,closest_distance_last10,steps_to_range2,steps_to_range3,cpu\n",
     );
     let mut terms = String::from(
         "| config | method | paper return, last 10 % | reaching / step | grasping / step | moving / step | closest approach, m | env steps to range 2 | env steps to range 3 |\n|---|---|---|---|---|---|---|---|---|\n",
@@ -407,7 +428,7 @@ fn report(
             let wall = wall_seconds(&j.dir);
             let steps_or_never = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
             csv.push_str(&format!(
-                "{label},{},{},{},{},{wall:.0},{:.4},{:.3},{:.4},{},{:.4},{:.3},{:.5},{:.5},{:.5},{:.4},{},{}\n",
+                "{label},{},{},{},{},{wall:.0},{:.4},{:.3},{:.4},{},{:.4},{:.3},{:.5},{:.5},{:.5},{:.4},{},{},{}\n",
                 results::method_label(&j.resolved),
                 j.resolved.run.task.name(),
                 j.seed,
@@ -423,7 +444,8 @@ fn report(
                 s.last_moving_per_step,
                 s.last_closest_distance,
                 steps_or_never(s.steps_to_range2),
-                steps_or_never(s.steps_to_range3)
+                steps_or_never(s.steps_to_range3),
+                cpus(&j.dir)
             ));
             rows.push(RunRow {
                 seed: j.seed,

@@ -13,6 +13,8 @@ pub struct TorchInfo {
     pub cuda: bool,
     /// Max abs difference of a 64x64 f32 matmul against a plain loop.
     pub matmul_error: f64,
+    /// The CPU and MKL's kernels.
+    pub kernels: learning::kernels::KernelPath,
 }
 
 /// Runs the check on `threads` intra-op threads.
@@ -51,6 +53,7 @@ pub fn torch_info(threads: i32) -> TorchInfo {
         has_mkl: tch::utils::has_mkl(),
         cuda: tch::Cuda::is_available(),
         matmul_error: err,
+        kernels: learning::kernels::KernelPath::detect(),
     }
 }
 

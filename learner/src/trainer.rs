@@ -19,6 +19,7 @@ use common::cut::Cut;
 use common::policy::PolicyWeights;
 use common::{checkpoints, seeds, Config, Transition};
 use learning::batch::{Batch, Dims};
+use learning::kernels::KernelPath;
 use learning::methods::{self, Learner};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -43,6 +44,19 @@ pub struct TrainReport {
     /// Update blocks dropped for a non-finite value (`train.on_non_finite = "skip"`).
     pub skipped_blocks: u64,
     pub final_eval: EvalReport,
+    /// Where each stretch of the run ran (one per process; a resumed run has several), so
+    /// that its wall time can be set beside another's.
+    pub segments: Vec<Segment>,
+}
+
+/// One stretch of a run in one process: the env steps it went from and to, its wall time
+/// and the CPU and kernels it ran on.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct Segment {
+    pub from_env_steps: u64,
+    pub to_env_steps: u64,
+    pub wall_s: f64,
+    pub kernels: KernelPath,
 }
 /// The sizes the learner needs for the env of `cfg`.
 pub fn dims(cfg: &Config, spec: &env::EnvSpec) -> Dims {
@@ -113,6 +127,9 @@ pub struct Trainer {
     demos: Option<Demos>,
     /// TensorBoard scalars (`train.tensorboard`).
     tb: Option<EventWriter>,
+    /// Where this process runs, and the run's earlier segments (a resumed run).
+    kernels: KernelPath,
+    segments_before: Vec<Segment>,
 }
 
 /// A run's latest full checkpoint, read and checked ([`Trainer::read_checkpoint`]).
@@ -144,6 +161,9 @@ pub struct ResumeState {
     /// Wall time of the run up to the checkpoint, s.
     #[serde(default)]
     pub wall_s: f64,
+    /// Where the run ran up to the checkpoint.
+    #[serde(default)]
+    pub segments: Vec<Segment>,
 }
 
 /// What `progress.json` in a run directory says (rewritten about once a second), for
@@ -306,9 +326,22 @@ impl Trainer {
         t.recent = checkpoint.state.recent.iter().copied().collect();
         t.skipped_blocks = checkpoint.state.skipped_blocks;
         t.wall_before = checkpoint.state.wall_s;
+        t.segments_before = checkpoint.state.segments;
         t.last_checkpoint = t.counters.episodes;
         record_config(cfg, run_dir)?;
         Ok(t)
+    }
+
+    /// The run's segments: the earlier ones and this process's so far.
+    fn segments(&self) -> Vec<Segment> {
+        let mut all = self.segments_before.clone();
+        all.push(Segment {
+            from_env_steps: self.started.env_steps,
+            to_env_steps: self.counters.env_steps,
+            wall_s: self.start.elapsed().as_secs_f64(),
+            kernels: self.kernels.clone(),
+        });
+        all
     }
 
     /// The trainer with `learner` and the CSVs (episodes, updates once known, eval).
@@ -319,7 +352,14 @@ impl Trainer {
         learner: Box<dyn Learner>,
         (episodes_csv, updates_csv, eval_csv): (Csv, Option<Csv>, Csv),
     ) -> anyhow::Result<Self> {
+        let kernels = KernelPath::detect();
+        tracing::info!("learner on {}", kernels.summary());
+        if let Some(warning) = kernels.warning() {
+            tracing::warn!("{warning}");
+        }
         Ok(Self {
+            kernels,
+            segments_before: Vec::new(),
             episodes_csv,
             eval_csv,
             updates_csv,
@@ -412,6 +452,7 @@ impl Trainer {
             runtime,
             demo_rng: self.demos.as_ref().map(|d| d.rng().state()),
             wall_s: self.wall_before + self.start.elapsed().as_secs_f64(),
+            segments: self.segments(),
         };
         let tmp = dir.join("resume.json.tmp");
         std::fs::write(&tmp, serde_json::to_string_pretty(&state)?)?;
@@ -774,6 +815,7 @@ impl Trainer {
             recent_success,
             skipped_blocks: self.skipped_blocks,
             final_eval,
+            segments: self.segments(),
         };
         std::fs::write(
             self.run_dir.join("report.json"),

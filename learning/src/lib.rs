@@ -9,6 +9,7 @@
 pub mod agent;
 pub mod batch;
 pub mod elementwise;
+pub mod kernels;
 pub mod manual;
 pub mod methods;
 pub mod nets;
