@@ -15,8 +15,13 @@ CleanRL's sac_continuous_action.py expects, with the shapes `learner bench-updat
     L_alpha    = -mean log_alpha (log pi(a~ | s) - |A|)         (target entropy -|A|)
     Adam, learning rate 3e-4, for all three.
 
-Usage: pytorch_sac_update.py [--steps 1000] [--warmup 100] [--threads 1] [--json]
-Needs the full torch==2.13.0 wheel (the same libtorch the learner links).
+With --compile the step runs under torch.compile (inductor, CPU), as LeanRL's compiled
+CleanRL SAC does (its update functions, backward and optimizer steps included, compiled
+whole); the warm-up steps compile it, and their time is reported apart as compile_s.
+
+Usage: pytorch_sac_update.py [--steps 1000] [--warmup 100] [--threads 1] [--compile] [--json]
+Needs the full torch==2.13.0 wheel (the same libtorch the learner links); --compile also
+needs a C++ compiler (inductor generates and builds its kernels).
 """
 import argparse
 import copy
@@ -62,6 +67,7 @@ def main():
     ap.add_argument("--steps", type=int, default=1000, help="timed gradient steps")
     ap.add_argument("--warmup", type=int, default=100, help="untimed gradient steps first")
     ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    ap.add_argument("--compile", action="store_true", help="torch.compile the step (inductor)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -109,17 +115,25 @@ def main():
                 for p, p_target in zip(net.parameters(), target.parameters()):
                     p_target.mul_(1.0 - TAU).add_(p, alpha=TAU)
 
+    if args.compile:
+        gradient_step = torch.compile(gradient_step)
+    start = time.perf_counter()
     for _ in range(args.warmup):
         gradient_step()
+    warmup_s = time.perf_counter() - start
     start = time.perf_counter()
     for _ in range(args.steps):
         gradient_step()
     seconds = time.perf_counter() - start
     us, per_s = seconds / args.steps * 1e6, args.steps / seconds
     if args.json:
-        print(json.dumps({"impl": "pytorch-eager", "torch": torch.__version__, "threads": args.threads,
-                          "batch": BATCH, "obs": STATE, "act": ACTION,
-                          "us_per_step": us, "steps_per_s": per_s}))
+        impl = "pytorch-compiled" if args.compile else "pytorch-eager"
+        out = {"impl": impl, "torch": torch.__version__, "threads": args.threads,
+               "batch": BATCH, "obs": STATE, "act": ACTION, "us_per_step": us, "steps_per_s": per_s}
+        if args.compile:
+            # The warm-up's time less what its steps would take compiled: the compilation.
+            out["compile_s"] = warmup_s - args.warmup * us / 1e6
+        print(json.dumps(out))
     else:
         print(f"pytorch sac update: {us:.1f} us/step, {per_s:.0f} steps/s")
 

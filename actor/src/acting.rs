@@ -61,6 +61,8 @@ pub struct Agent {
     skill: [f32; SKILL_DIM],
     expert_steps_left: u32,
     random: bool,
+    /// The policy `act_deterministic` runs: 0 (pi_s, the deployed one) or 1 (EBE-AC's pi_z).
+    evaluated: usize,
     buf: Vec<f32>,
 }
 
@@ -99,6 +101,7 @@ impl Agent {
             skill: [0.0; SKILL_DIM],
             expert_steps_left: 0,
             random: false,
+            evaluated: 0,
             buf: Vec::new(),
         }
     }
@@ -228,16 +231,25 @@ impl Agent {
         }
     }
 
-    /// The deployed policy's deterministic action tanh(mean) (EBE-AC: pi_s; DIAYN: with
-    /// the skill drawn at `begin_episode`); never the expert or noise.
+    /// Has `act_deterministic` run EBE-AC's heuristic policy pi_z instead of the deployed
+    /// pi_s (to evaluate what pi_z does on its own). Panics for a method without pi_z.
+    pub fn evaluate_heuristic(&mut self) {
+        assert!(self.method.is_ebe(), "{} has no pi_z", self.method.name());
+        self.evaluated = 1;
+    }
+
+    /// The deterministic action tanh(mean) of the deployed policy (EBE-AC: pi_s, or pi_z
+    /// after [`Self::evaluate_heuristic`]; DIAYN: with the skill drawn at
+    /// `begin_episode`); never the expert or noise.
     pub fn act_deterministic(&mut self, obs: &Observation, out: &mut [f32]) {
-        self.inputs[0].build(
+        let i = self.evaluated;
+        self.inputs[i].build(
             &obs.state,
             &obs.z,
             &self.skill[..self.skill_dim],
             &mut self.buf,
         );
-        self.policies[0].act(&self.buf, None, out);
+        self.policies[i].act(&self.buf, None, out);
     }
 }
 

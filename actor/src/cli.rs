@@ -18,6 +18,10 @@ use std::path::PathBuf;
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+    /// Use a checkpoint whose checksum list (SHA256SUMS, <checkpoint>.sha256) is missing,
+    /// with a warning; without it such a checkpoint is refused.
+    #[arg(long, global = true)]
+    pub unverified: bool,
 }
 
 /// Flags every subcommand shares: the config plus shortcuts for its most used keys.
@@ -192,6 +196,7 @@ fn render_episode(
 
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    common::checkpoints::accept_unverified(cli.unverified);
     match cli.command {
         Command::Run {
             config,

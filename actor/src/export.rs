@@ -38,7 +38,7 @@ fn names(count: usize) -> &'static [&'static str] {
 /// Writes the policies of `checkpoint` (a learner checkpoint with its `config.toml`
 /// beside it) to `out`.
 pub fn export(checkpoint: &Path, out: &Path) -> anyhow::Result<ExportReport> {
-    common::checkpoints::verify_beside(checkpoint)?;
+    check_out(checkpoint, out)?;
     let (cfg, policies) = crate::trained::policies(checkpoint)?;
     let names = names(policies.len());
     let mut meta = metadata(&cfg);
@@ -61,19 +61,79 @@ pub fn export(checkpoint: &Path, out: &Path) -> anyhow::Result<ExportReport> {
         .collect::<Result<Vec<_>, safetensors::SafeTensorError>>()?;
     let count = views.len();
     let file = safetensors::tensor::serialize(views, &Some(meta))?;
-    // Whole or not at all.
-    let tmp = out.with_extension("tmp");
-    std::fs::write(&tmp, file)
-        .and_then(|()| std::fs::rename(&tmp, out))
-        .map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            BadInput(format!("--out {}: {e}", out.display()))
-        })?;
+    write_whole(out, &file).map_err(|e| BadInput(format!("--out {}: {e}", out.display())))?;
     Ok(ExportReport {
         out: out.to_path_buf(),
         policies: names.iter().map(|s| s.to_string()).collect(),
         tensors: count,
     })
+}
+
+/// Refuses an `--out` that would destroy something: the checkpoint itself, a file a run
+/// directory already has (its checkpoint, CSVs, config), or anything that is not a regular
+/// file (a device, a directory, a symlink, a FIFO). A new name anywhere, a run directory
+/// included, or an earlier export's file is fine.
+fn check_out(checkpoint: &Path, out: &Path) -> Result<(), BadInput> {
+    let bad = |why: &str| Err(BadInput(format!("--out {}: {why}", out.display())));
+    let Ok(meta) = std::fs::symlink_metadata(out) else {
+        return Ok(());
+    };
+    if !meta.file_type().is_file() {
+        return bad("exists and is not a regular file; name a new file");
+    }
+    let same = |a: &Path, b: &Path| matches!((a.canonicalize(), b.canonicalize()), (Ok(a), Ok(b)) if a == b);
+    if same(checkpoint, out) {
+        return bad("is the checkpoint being exported");
+    }
+    let dir = out
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if dir.join("config.toml").is_file()
+        && (dir.join("checkpoint.safetensors").exists() || dir.join("checkpoints").is_dir())
+        && !is_export(out)
+    {
+        return bad("is a file of the run in its directory; name a new file");
+    }
+    Ok(())
+}
+
+/// Whether `path` holds a file `export` wrote (its metadata names the format).
+fn is_export(path: &Path) -> bool {
+    std::fs::read(path).ok().is_some_and(|bytes| {
+        safetensors::SafeTensors::read_metadata(&bytes)
+            .ok()
+            .and_then(|(_, m)| m.metadata().clone())
+            .and_then(|m| m.get("format").cloned())
+            .is_some_and(|f| f.starts_with("ebe-ac policies"))
+    })
+}
+
+/// Writes `bytes` to `path` whole or not at all: into a new file of a name nobody else
+/// has (created exclusively beside `path`), then renamed over `path`.
+fn write_whole(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map_or_else(Default::default, |n| n.to_string_lossy().into_owned());
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    let tmp = dir.join(format!(".{name}.{}.{nanos}.export-tmp", std::process::id()));
+    let result = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&tmp)
+        .and_then(|mut f| f.write_all(bytes).and_then(|()| f.sync_all()))
+        .and_then(|()| std::fs::rename(&tmp, path));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
 }
 
 /// The run-wide metadata: method, task, sizes, and how the network computes.

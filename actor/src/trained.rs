@@ -23,8 +23,9 @@ pub fn load(checkpoint: &Path) -> anyhow::Result<(Config, Agent)> {
 }
 
 /// The run config beside `checkpoint` and its acting policies (deployed one first), their
-/// layouts from the config.
+/// layouts from the config; the checkpoint checked against its checksum first.
 pub fn policies(checkpoint: &Path) -> anyhow::Result<(Config, Vec<PolicyWeights>)> {
+    common::checkpoints::verify_beside(checkpoint)?;
     let dir = checkpoint.parent().unwrap_or(Path::new("."));
     let cfg = Config::load(Some(&dir.join("config.toml")), &[])?;
     let bytes = std::fs::read(checkpoint)

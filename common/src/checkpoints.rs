@@ -7,12 +7,14 @@
 //! Each checkpoint records the SHA-256 of its files in `SHA256SUMS` (the format of
 //! `sha256sum`, so `sha256sum -c` checks it too), and a run's final
 //! `checkpoint.safetensors` has its `checkpoint.safetensors.sha256`: a file that changed
-//! after it was written is refused on resume and on evaluation.
+//! after it was written is refused on resume and on evaluation, and so is one whose list
+//! is missing, unless the user accepts it (`--unverified`, [`accept_unverified`]).
 
 use crate::cli::BadInput;
 use sha2::{Digest, Sha256};
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The checksum list of a full checkpoint directory.
 pub const SUMS: &str = "SHA256SUMS";
@@ -93,14 +95,36 @@ pub fn write_sums(list: &Path, files: &[&str]) -> std::io::Result<()> {
     std::fs::rename(&tmp, list)
 }
 
-/// Checks a final checkpoint `file` against the `<file>.sha256` beside it (bad input
-/// naming it if it changed); warns when there is none (written before checksums).
+/// Whether a checkpoint without its checksum list is used anyway (with a warning).
+static UNVERIFIED_ACCEPTED: AtomicBool = AtomicBool::new(false);
+
+/// Has this process use checkpoints whose checksum list is missing (the commands'
+/// `--unverified`): a deleted list no longer hides a changed file by default.
+pub fn accept_unverified(yes: bool) {
+    UNVERIFIED_ACCEPTED.store(yes, Ordering::Relaxed);
+}
+
+/// Checks a final checkpoint `file` against the `<file>.sha256` beside it: bad input
+/// naming it if it changed, or if there is none (unless [`accept_unverified`]).
 pub fn verify_beside(file: &Path) -> Result<(), BadInput> {
-    let list = std::path::PathBuf::from(format!("{}.sha256", file.display()));
-    if !verify_sums(&list)? {
-        tracing::warn!(file = %file.display(), "no checksum beside the checkpoint: not verified");
+    require_sums(&PathBuf::from(format!("{}.sha256", file.display())))
+}
+
+/// [`verify_sums`], with a missing list bad input too (naming it and `--unverified`)
+/// unless [`accept_unverified`], then only a warning.
+pub fn require_sums(list: &Path) -> Result<(), BadInput> {
+    if verify_sums(list)? {
+        return Ok(());
     }
-    Ok(())
+    if UNVERIFIED_ACCEPTED.load(Ordering::Relaxed) {
+        tracing::warn!(list = %list.display(), "no checksum list: used unverified (--unverified)");
+        return Ok(());
+    }
+    Err(BadInput(format!(
+        "{}: missing, so nothing tells whether the checkpoint changed after it was written; \
+         --unverified uses it anyway",
+        list.display()
+    )))
 }
 
 /// Checks every file named in the checksum list `list`; `Ok(false)` if there is no list

@@ -632,7 +632,7 @@ pub const MAX_RUN_ID: usize = 64;
 pub fn check_run_id(id: &str) -> Result<(), String> {
     let ok = !id.is_empty()
         && id.len() <= MAX_RUN_ID
-        && !id.starts_with('.')
+        && !id.starts_with(['.', '-'])
         && id
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c));
@@ -640,7 +640,7 @@ pub fn check_run_id(id: &str) -> Result<(), String> {
         Ok(())
     } else {
         Err(format!(
-            "a name of 1..={MAX_RUN_ID} letters, digits, '-', '_' or '.', not starting with '.'"
+            "a name of 1..={MAX_RUN_ID} letters, digits, '-', '_' or '.', not starting with '.' or '-'"
         ))
     }
 }
@@ -661,7 +661,11 @@ impl Config {
         let config: Config =
             serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
                 let key = e.path().to_string();
-                let origin = if set_keys.iter().any(|k| key.starts_with(k.as_str())) {
+                // A --set key, or a section only a --set named (`--set nosection.x=1`).
+                let from_set = set_keys
+                    .iter()
+                    .any(|k| key.starts_with(k.as_str()) || k.starts_with(&format!("{key}.")));
+                let origin = if from_set {
                     format!("--set {key}")
                 } else {
                     origin.clone()
@@ -1016,6 +1020,14 @@ fn read_with_bases(file: &Path, depth: usize) -> Result<toml::Table, ConfigError
             file: file.to_path_buf(),
             message: e.to_string(),
         })?;
+    if table.is_empty() {
+        // An empty file is a mistake (a truncated copy, the wrong path), not "the defaults".
+        return Err(ConfigError::Invalid {
+            origin: file.display().to_string(),
+            key: "(the whole file)".into(),
+            message: "empty: expected at least a `base` file or a [run] section".into(),
+        });
+    }
     let Some(base) = table.remove("base") else {
         return Ok(table);
     };
@@ -1278,6 +1290,7 @@ mod tests {
             ".",
             "..",
             ".hidden",
+            "-x",
             "a/b",
             "a b",
             "ü",
@@ -1294,6 +1307,11 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(msg.starts_with("--set algo.lr: "), "{msg}");
+        // A section that only the --set names is the --set's too.
+        let msg = Config::load(Some(&f.0), &["nosection.x=1".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(msg.starts_with("--set nosection"), "{msg}");
         let msg = Config::load(None, &["replay.capacity=0".into()])
             .unwrap_err()
             .to_string();
@@ -1316,6 +1334,12 @@ mod tests {
             Config::load(Some(&f.0), &[]).unwrap_err(),
             ConfigError::Syntax { .. }
         ));
+        // An empty file (or one of comments only) is not "the defaults".
+        for text in ["", "# nothing yet\n"] {
+            let f = write(text);
+            let msg = Config::load(Some(&f.0), &[]).unwrap_err().to_string();
+            assert!(msg.contains("empty"), "{msg}");
+        }
         assert!(matches!(
             Config::load(None, &["nodot=1".into()]).unwrap_err(),
             ConfigError::SetSyntax { .. }

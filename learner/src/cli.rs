@@ -10,6 +10,10 @@ use std::path::PathBuf;
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+    /// Use a checkpoint whose checksum list (SHA256SUMS, <checkpoint>.sha256) is missing,
+    /// with a warning; without it such a checkpoint is refused.
+    #[arg(long, global = true)]
+    pub unverified: bool,
 }
 
 #[derive(Debug, Subcommand)]
@@ -194,6 +198,7 @@ fn print<T: serde::Serialize + std::fmt::Debug>(value: &T, json: bool) -> anyhow
 
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    common::checkpoints::accept_unverified(cli.unverified);
     match cli.command {
         Command::TrainLocal {
             config,
@@ -255,6 +260,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::ResumeCheck { run_dir, set } => {
             let cfg = run_dir::resume_config(&run_dir, &set)?;
+            // A live run is not resumable: its owner (or the launcher that handed this
+            // process its lock) is the only one who may go on with it.
+            common::run_lock::lock(&run_dir)?;
             let checkpoint = crate::runtime::read_checkpoint(&cfg, &run_dir)?;
             for a in 0..cfg.runtime.actors as usize {
                 println!("{}", checkpoint.state.cut.generations[a]);

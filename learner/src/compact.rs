@@ -187,7 +187,7 @@ pub fn expand(cfg: &Config, run_dir: &Path) -> anyhow::Result<()> {
     if bin.exists() || !log.exists() {
         return Ok(());
     }
-    checkpoints::verify_sums(&dir.join(checkpoints::SUMS))?;
+    checkpoints::require_sums(&dir.join(checkpoints::SUMS))?;
     let (header, groups) = read(&log)?;
     let mut env = env::make(cfg.run.task, &cfg.env);
     if env.spec().action_dim != header.action_dim {

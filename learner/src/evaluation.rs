@@ -33,11 +33,26 @@ pub fn evaluate(
     episodes: u32,
     seed: u64,
 ) -> anyhow::Result<EvalReport> {
+    evaluate_policy(cfg, policies, episodes, seed, false)
+}
+
+/// [`evaluate`] with EBE-AC's heuristic policy pi_z acting instead of pi_s if `heuristic`:
+/// the same episodes, to see what pi_z reaches on its own.
+pub fn evaluate_policy(
+    cfg: &Config,
+    policies: Vec<PolicyWeights>,
+    episodes: u32,
+    seed: u64,
+    heuristic: bool,
+) -> anyhow::Result<EvalReport> {
     // The task's own rules, whatever the training config changed (docs/learnable.md).
     let mut env = env::make(cfg.run.task, &cfg.env.task_rules(cfg.run.task));
     let spec = env.spec().clone();
     let mut agent = Agent::new(cfg, &spec);
     agent.set_weights(0, policies)?;
+    if heuristic {
+        agent.evaluate_heuristic();
+    }
     let mut r = EvalReport {
         episodes,
         seed,

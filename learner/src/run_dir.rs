@@ -36,9 +36,9 @@ pub fn create_run_dir(cfg: &Config, run_id: Option<&str>) -> anyhow::Result<Path
         .into());
     }
     let dir = runs.join(id);
-    // A launcher may have made the directory for the processes' logs; a run is there once
-    // it has a config.
-    if dir.join("config.toml").exists() {
+    // A launcher may have made the directory for its lock and the processes' logs; anything
+    // else in it is someone's (a run, or files put there by hand) and stays as it is.
+    if !reusable(&dir) {
         return Err(common::cli::BadInput(format!(
             "run directory {} exists and is not empty: nothing is overwritten (choose another run id)",
             dir.display()
@@ -55,6 +55,17 @@ pub fn create_run_dir(cfg: &Config, run_id: Option<&str>) -> anyhow::Result<Path
     common::run_lock::lock(&dir)?;
     std::fs::write(dir.join("config.toml"), cfg.to_toml())?;
     Ok(dir)
+}
+
+/// Whether `dir` is missing or holds only what a launcher makes before the run does: its
+/// lock and its logs.
+fn reusable(dir: &Path) -> bool {
+    match std::fs::read_dir(dir) {
+        Err(_) => !dir.exists(),
+        Ok(entries) => entries.filter_map(Result::ok).all(|e| {
+            [common::run_lock::LOCK_FILE, "logs"].contains(&&*e.file_name().to_string_lossy())
+        }),
+    }
 }
 
 /// The config of the run in `run_dir` (its `config.toml`) with the `--set` overrides of a

@@ -6,7 +6,7 @@
 
 use crate::checkpoint::{self, Counters};
 use crate::demos::Demos;
-use crate::evaluation::{evaluate, load_learner, non_finite_policy, EvalReport};
+use crate::evaluation::{evaluate, evaluate_policy, load_learner, non_finite_policy, EvalReport};
 use crate::metrics::{Csv, CsvPrefix, Means};
 use crate::run_dir::record_config;
 use crate::tensorboard::EventWriter;
@@ -219,14 +219,22 @@ fn episode_columns(spec: &env::EnvSpec) -> Vec<&'static str> {
     header
 }
 
-const EVAL_COLUMNS: [&str; 6] = [
-    "episode",
-    "env_steps",
-    "learner_steps",
-    "success_rate",
-    "mean_return",
-    "mean_length",
-];
+/// The columns of eval.csv: pi_s's evaluation and, for EBE-AC, pi_z's on the same
+/// episodes.
+fn eval_columns(method: Method) -> Vec<&'static str> {
+    let mut header = vec![
+        "episode",
+        "env_steps",
+        "learner_steps",
+        "success_rate",
+        "mean_return",
+        "mean_length",
+    ];
+    if method.is_ebe() {
+        header.extend(["success_rate_z", "mean_return_z", "mean_length_z"]);
+    }
+    header
+}
 
 impl Trainer {
     /// A trainer for a new run in `run_dir`.
@@ -234,7 +242,7 @@ impl Trainer {
         tch::set_num_threads(cfg.train.threads as i32);
         let spec = env::make(cfg.run.task, &cfg.env).spec().clone();
         let episodes_csv = Csv::create(&run_dir.join("episodes.csv"), &episode_columns(&spec))?;
-        let eval_csv = Csv::create(&run_dir.join("eval.csv"), &EVAL_COLUMNS)?;
+        let eval_csv = Csv::create(&run_dir.join("eval.csv"), &eval_columns(cfg.algo.method))?;
         let learner = methods::build(cfg, dims(cfg, &spec), seeds::learner_seed(cfg.run.seed));
         Self::with_files(cfg, run_dir, &spec, learner, (episodes_csv, None, eval_csv))
     }
@@ -245,9 +253,7 @@ impl Trainer {
     pub fn read_checkpoint(cfg: &Config, run_dir: &Path) -> anyhow::Result<LatestCheckpoint> {
         let bad = |e: anyhow::Error| BadInput(format!("{e:#}"));
         let dir = checkpoints::latest(run_dir)?;
-        if !checkpoints::verify_sums(&dir.join(checkpoints::SUMS))? {
-            tracing::warn!(dir = %dir.display(), "checkpoint written without checksums: not verified");
-        }
+        checkpoints::require_sums(&dir.join(checkpoints::SUMS))?;
         let state_path = dir.join("resume.json");
         let text = std::fs::read_to_string(&state_path)
             .map_err(|e| BadInput(format!("{}: {e}", state_path.display())))?;
@@ -283,7 +289,7 @@ impl Trainer {
                 0 => None,
                 n => Some(prefix("updates.csv", None, n)?),
             },
-            prefix("eval.csv", Some(&EVAL_COLUMNS), eval_rows)?,
+            prefix("eval.csv", Some(&eval_columns(cfg.algo.method)), eval_rows)?,
         );
         Ok(LatestCheckpoint {
             dir,
@@ -758,14 +764,29 @@ impl Trainer {
             tb.scalar("eval/mean_return", c.env_steps, e.mean_return)?;
             tb.scalar("eval/mean_length", c.env_steps, e.mean_length)?;
         }
-        self.eval_csv.row(&[
+        let mut row = vec![
             c.episodes.to_string(),
             c.env_steps.to_string(),
             c.learner_steps.to_string(),
             fmt(e.success_rate),
             fmt(e.mean_return),
             fmt(e.mean_length),
-        ])?;
+        ];
+        if cfg.algo.method.is_ebe() {
+            let z = evaluate_policy(
+                cfg,
+                self.policies(),
+                cfg.train.eval_episodes,
+                cfg.run.seed,
+                true,
+            )?;
+            if let Some(tb) = self.tb.as_mut() {
+                tb.scalar("eval/success_rate_z", c.env_steps, z.success_rate)?;
+                tb.scalar("eval/mean_return_z", c.env_steps, z.mean_return)?;
+            }
+            row.extend([fmt(z.success_rate), fmt(z.mean_return), fmt(z.mean_length)]);
+        }
+        self.eval_csv.row(&row)?;
         Ok(e)
     }
 

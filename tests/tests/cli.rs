@@ -194,7 +194,18 @@ fn the_launcher_refuses_bad_input_before_starting_anything() {
         "{\"episodes\":7}",
     )
     .unwrap();
+    // A run id whose directory holds someone's files but no config: not reused either.
+    let foreign = tests::unique("foreign");
+    let foreign_dir = root.join("runs").join(&foreign);
+    std::fs::create_dir_all(&foreign_dir).unwrap();
+    std::fs::write(foreign_dir.join("episodes.csv"), "p\n").unwrap();
+    // An empty config file is not "the defaults".
+    let empty = std::env::temp_dir().join(format!("empty-{}.toml", std::process::id()));
+    std::fs::write(&empty, "").unwrap();
+    let empty = empty.to_str().unwrap();
     for (args, needle) in [
+        (vec!["1", "--run-id", foreign.as_str()], "not a run's"),
+        (vec!["1", "--config", empty], "empty"),
         (vec!["0"], "runtime.actors"),
         (vec!["1", "--set", "ebe.epsilon=2"], "ebe.epsilon"),
         (vec!["1", "--bogus"], "--bogus"),
@@ -235,6 +246,29 @@ fn the_launcher_refuses_bad_input_before_starting_anything() {
         "the existing run is untouched"
     );
     assert!(!existing_dir.join("logs").exists());
+    // train-local refuses the foreign directory too, and leaves its file as it was.
+    let mut c = bin("learner");
+    c.args([
+        "train-local",
+        "--config",
+        "configs/pendulum/sac.toml",
+        "--run-id",
+    ])
+    .arg(&foreign)
+    .current_dir(&root);
+    let out = run(c, LIMIT);
+    assert_eq!(out.status.code(), Some(2), "{}", texts(&out).1);
+    assert_eq!(
+        std::fs::read_to_string(foreign_dir.join("episodes.csv")).unwrap(),
+        "p\n"
+    );
+    assert_eq!(
+        std::fs::read_dir(&foreign_dir).unwrap().count(),
+        1,
+        "nothing added"
+    );
+    std::fs::remove_dir_all(&foreign_dir).ok();
+    std::fs::remove_file(empty).ok();
     std::fs::remove_dir_all(&existing_dir).ok();
     std::fs::remove_dir_all(unfinished).ok();
 }

@@ -456,6 +456,13 @@ fn a_live_run_has_one_owner_and_is_left_unharmed() {
         "train-local --resume of the live run",
         "in use",
     );
+    let mut check = tests::bin("learner");
+    check.args(["resume-check", dir.to_str().unwrap()]);
+    expect_refused(
+        tests::run(check, minute),
+        "resume-check of the live run",
+        "in use",
+    );
     // An actor started by hand for the same run id belongs to no launch of it: it never
     // meets the run's services, so it sees no weights and stops after its peer timeout.
     let mut stray = tests::bin("actor");

@@ -471,6 +471,23 @@ fn ctrl_c_saves_a_train_local_run_and_it_resumes_exactly() {
     let total = format!("train.total_env_steps={}", (stopped + 3) * 200);
     let out = resume(&dir, &["--set", &total]);
     assert!(out.status.success(), "{}", texts(&out).1);
+    // The report says where each of the two processes ran, and how far each went.
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    let segments = report["segments"]
+        .as_array()
+        .expect("segments in report.json");
+    assert_eq!(segments.len(), 2, "{report}");
+    assert_eq!(segments[0]["to_env_steps"], segments[1]["from_env_steps"]);
+    assert_eq!(segments[1]["to_env_steps"], report["env_steps"]);
+    let kernels = &segments[1]["kernels"];
+    assert!(
+        kernels["cpu_vendor"]
+            .as_str()
+            .is_some_and(|v| !v.is_empty()),
+        "{kernels}"
+    );
+    assert_eq!(kernels["dispatch_by_features"], true, "{kernels}");
     let mut c = bin("learner");
     c.args([
         "train-local",
@@ -840,6 +857,52 @@ fn a_changed_checkpoint_file_is_refused_by_name() {
         stderr.contains("checkpoint.safetensors") && stderr.contains("checksum"),
         "{stderr}"
     );
+    // The actor's renderer reads the same file: refused too.
+    let mut c = bin("actor");
+    c.args(["render", "--checkpoint"])
+        .arg(&weights)
+        .arg("--out")
+        .arg(runs.join("render"));
+    let out = run(c, LIMIT);
+    let (_, stderr) = texts(&out);
+    assert_eq!(out.status.code(), Some(2), "render: {stderr}");
+    assert!(stderr.contains("checksum"), "{stderr}");
+    assert!(!runs.join("render").exists(), "nothing drawn");
+    flip(&weights, -400);
+
+    // Issue: deleting the checksum list turned the check off. A missing list is refused
+    // as a wrong one is, naming it, unless --unverified says to go on.
+    let newest = std::fs::read_to_string(dir.join("checkpoints/latest")).unwrap();
+    let sums = dir.join("checkpoints").join(newest).join("SHA256SUMS");
+    std::fs::remove_file(&sums).unwrap();
+    let out = resume(&dir, &["--set", "train.total_env_steps=1000"]);
+    let (_, stderr) = texts(&out);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "resume without SHA256SUMS: {stderr}"
+    );
+    assert!(
+        stderr.contains("SHA256SUMS") && stderr.contains("--unverified"),
+        "{stderr}"
+    );
+    std::fs::remove_file(dir.join("checkpoint.safetensors.sha256")).unwrap();
+    for unverified in [false, true] {
+        let mut c = bin("learner");
+        c.args(["eval", "--episodes", "1", "--checkpoint"])
+            .arg(&weights);
+        if unverified {
+            c.arg("--unverified");
+        }
+        let out = run(c, LIMIT);
+        let (_, stderr) = texts(&out);
+        if unverified {
+            assert!(out.status.success(), "eval --unverified: {stderr}");
+        } else {
+            assert_eq!(out.status.code(), Some(2), "eval without .sha256: {stderr}");
+            assert!(stderr.contains(".sha256"), "{stderr}");
+        }
+    }
     std::fs::remove_dir_all(&runs).ok();
 }
 
@@ -997,6 +1060,53 @@ fn an_exported_policy_is_rebuilt_in_pytorch_from_the_file_alone() {
         assert_eq!(result.status.code(), Some(2), "{}", texts(&result).1);
         assert!(!out.exists());
     }
+    use std::os::unix::fs::FileTypeExt;
+    // An --out that would destroy something is refused, and nothing changes: the
+    // checkpoint itself, another file of the run, a FIFO (as a device would be).
+    let fifo = runs.join("fifo");
+    let path = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    assert_eq!(unsafe { libc::mkfifo(path.as_ptr(), 0o600) }, 0);
+    let before = std::fs::read(&checkpoint).unwrap();
+    let config = std::fs::read(runs.join("e1/config.toml")).unwrap();
+    for (out, why) in [
+        (checkpoint.clone(), "is the checkpoint"),
+        (runs.join("e1/config.toml"), "a file of the run"),
+        (fifo.clone(), "not a regular file"),
+    ] {
+        let mut c = bin("learner");
+        c.args(["export", "--checkpoint"])
+            .arg(&checkpoint)
+            .arg("--out")
+            .arg(&out);
+        let result = run(c, LIMIT);
+        let stderr = texts(&result).1;
+        assert_eq!(result.status.code(), Some(2), "{stderr}");
+        assert!(stderr.contains("--out") && stderr.contains(why), "{stderr}");
+    }
+    assert_eq!(
+        std::fs::read(&checkpoint).unwrap(),
+        before,
+        "checkpoint untouched"
+    );
+    assert_eq!(std::fs::read(runs.join("e1/config.toml")).unwrap(), config);
+    assert!(std::fs::symlink_metadata(&fifo)
+        .unwrap()
+        .file_type()
+        .is_fifo());
+    // A file of the export's stem with the old temp extension is someone else's: kept. An
+    // earlier export in the run directory may be replaced.
+    let bystander = runs.join("e1/policy.tmp");
+    std::fs::write(&bystander, "k").unwrap();
+    for _ in 0..2 {
+        let mut c = bin("learner");
+        c.args(["export", "--checkpoint"])
+            .arg(&checkpoint)
+            .arg("--out")
+            .arg(runs.join("e1/policy.safetensors"));
+        let result = run(c, LIMIT);
+        assert!(result.status.success(), "{}", texts(&result).1);
+    }
+    assert_eq!(std::fs::read_to_string(&bystander).unwrap(), "k");
     std::fs::remove_dir_all(&runs).ok();
 }
 
