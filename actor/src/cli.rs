@@ -137,7 +137,8 @@ fn render_episode(
         None => (common.load()?, None),
     };
     let task = ur3_task(&cfg)?;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| BadInput(format!("--out {}: cannot create it: {e}", out.display())))?;
     let mut env = Ur3Env::new(task, cfg.env.task_rules(task.task()));
     let seed = common::seeds::eval_seed(cfg.run.seed, episode);
     let mut obs = env.reset(seed);

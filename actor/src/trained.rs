@@ -25,6 +25,13 @@ pub fn load(checkpoint: &Path) -> anyhow::Result<(Config, Agent)> {
 /// The run config beside `checkpoint` and its acting policies (deployed one first), their
 /// layouts from the config; the checkpoint checked against its checksum first.
 pub fn policies(checkpoint: &Path) -> anyhow::Result<(Config, Vec<PolicyWeights>)> {
+    if !checkpoint.is_file() {
+        return Err(BadInput(format!(
+            "--checkpoint {}: no such file (a run's checkpoint.safetensors)",
+            checkpoint.display()
+        ))
+        .into());
+    }
     common::checkpoints::verify_beside(checkpoint)?;
     let dir = checkpoint.parent().unwrap_or(Path::new("."));
     let cfg = Config::load(Some(&dir.join("config.toml")), &[])?;

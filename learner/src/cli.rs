@@ -99,7 +99,7 @@ pub enum Command {
         checkpoint: PathBuf,
         /// Number of evaluation episodes [default: the run's train.eval_episodes, as its
         /// training evaluated]
-        #[arg(long)]
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
         episodes: Option<u32>,
         /// The episodes' resets derive from this seed (default: the run's run.seed, the
         /// episodes its training evaluated on).
@@ -357,7 +357,18 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             println!("{}", out.display());
         }
         Command::Check { config } => {
-            print!("{}", config.load()?.to_toml());
+            let cfg = config.load()?;
+            // What a distributed launch loads next: its iceoryx2 config, before any run
+            // directory is written.
+            common::ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config)).map_err(
+                |e| {
+                    common::cli::BadInput(format!(
+                    "runtime.iceoryx2_config {:?} (the iceoryx2 config of distributed runs): {e}",
+                    cfg.runtime.iceoryx2_config
+                ))
+                },
+            )?;
+            print!("{}", cfg.to_toml());
         }
         Command::Info { threads, json } => {
             let info = crate::torch_check::torch_info(threads);

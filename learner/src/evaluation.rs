@@ -92,6 +92,13 @@ pub fn evaluate_checkpoint(
     episodes: Option<u32>,
     seed: Option<u64>,
 ) -> anyhow::Result<EvalReport> {
+    if !checkpoint_path.is_file() {
+        return Err(common::cli::BadInput(format!(
+            "--checkpoint {}: no such file (a run's checkpoint.safetensors)",
+            checkpoint_path.display()
+        ))
+        .into());
+    }
     let dir = checkpoint_path.parent().unwrap_or(Path::new("."));
     let config_path = dir.join("config.toml");
     let cfg = Config::load(Some(&config_path), &[])?;
@@ -107,6 +114,13 @@ pub fn evaluate_checkpoint(
     }
     let seed = seed.unwrap_or(cfg.run.seed);
     let episodes = episodes.unwrap_or(cfg.train.eval_episodes);
+    if episodes == 0 {
+        return Err(common::cli::BadInput(format!(
+            "{}: train.eval_episodes is 0, so there is nothing to evaluate: give --episodes N (N >= 1)",
+            config_path.display()
+        ))
+        .into());
+    }
     evaluate(&cfg, learner.policies(), episodes, seed)
 }
 

@@ -71,6 +71,20 @@ fn plan(a: &SweepArgs) -> anyhow::Result<Vec<Job>> {
     if a.seeds.is_empty() || a.configs.is_empty() {
         return Err(BadInput("expected at least one --config and one seed".into()).into());
     }
+    if let Some(seed) = a
+        .seeds
+        .iter()
+        .enumerate()
+        .find_map(|(i, s)| a.seeds[..i].contains(s).then_some(s))
+    {
+        return Err(BadInput(format!(
+            "--seeds: seed {seed} is named twice (one run per seed)"
+        ))
+        .into());
+    }
+    if a.eval_episodes == 0 {
+        return Err(BadInput("--eval-episodes: expected an integer >= 1".into()).into());
+    }
     let out = a.out.display().to_string();
     let mut jobs: Vec<Job> = Vec::new();
     for config in &a.configs {
@@ -223,7 +237,8 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<PathBuf> {
         }
         return report(&jobs, &a.out, a.eval_episodes, &unfinished);
     }
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| BadInput(format!("--out {}: cannot create it: {e}", a.out.display())))?;
     let stop = common::cli::termination_flag()?;
     let total = jobs.len();
     let done_before = jobs.iter().filter(|j| j.state == State::Done).count();

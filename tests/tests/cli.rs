@@ -72,6 +72,31 @@ fn render_writes_pngs() {
     assert_eq!(&gif[..6], b"GIF89a");
     assert!(gif.len() > 20_000, "an animation of the episode");
     std::fs::remove_dir_all(&dir).ok();
+    // An --out that cannot be made is bad input (exit 2), for render and sweep alike.
+    let mut c = bin("actor");
+    c.args([
+        "render",
+        "--task",
+        "pick-and-lift",
+        "--out",
+        "/proc/no-such/x",
+    ]);
+    let out = run(c, LIMIT);
+    assert_eq!(out.status.code(), Some(2), "{}", texts(&out).1);
+    assert!(texts(&out).1.contains("--out"), "{}", texts(&out).1);
+    let mut c = bin("learner");
+    c.args([
+        "sweep",
+        "--config",
+        "configs/pendulum/sac.toml",
+        "--seeds",
+        "1",
+    ])
+    .args(["--out", "/proc/no-such/x"])
+    .current_dir(tests::workspace_root());
+    let out = run(c, LIMIT);
+    assert_eq!(out.status.code(), Some(2), "{}", texts(&out).1);
+    assert!(texts(&out).1.contains("--out"), "{}", texts(&out).1);
 }
 
 /// Runs `actor expert` with `args`, expects exit code 2 and every `needle` in stderr.
@@ -206,6 +231,15 @@ fn the_launcher_refuses_bad_input_before_starting_anything() {
     for (args, needle) in [
         (vec!["1", "--run-id", foreign.as_str()], "not a run's"),
         (vec!["1", "--config", empty], "empty"),
+        (
+            vec![
+                "1",
+                "--set",
+                "runtime.iceoryx2_config=\"/no/such/iceoryx2.toml\"",
+            ],
+            "runtime.iceoryx2_config",
+        ),
+        (vec!["1", "--run-id", "-x"], "runtime.run_id"),
         (vec!["0"], "runtime.actors"),
         (vec!["1", "--set", "ebe.epsilon=2"], "ebe.epsilon"),
         (vec!["1", "--bogus"], "--bogus"),

@@ -784,7 +784,12 @@ fn a_sweep_runs_configs_by_seeds_skips_finished_runs_and_refuses_bad_input() {
     assert_eq!(log.matches("[sweep] start").count(), 1, "{log}");
     assert!(log.contains("pendulum-sac-s1 (resume)"), "{log}");
     // Another config for the same runs, or a bad flag: exit 2, nothing started.
-    for bad in [&["--set", "algo.lr=0.1"][..], &["--jobs", "0"][..]] {
+    for bad in [
+        &["--set", "algo.lr=0.1"][..],
+        &["--jobs", "0"][..],
+        &["--seeds", "1,1"][..],
+        &["--eval-episodes", "0"][..],
+    ] {
         let out = sweep(bad);
         let (_, log) = texts(&out);
         assert_eq!(out.status.code(), Some(2), "{bad:?}: {log}");
@@ -857,6 +862,27 @@ fn a_changed_checkpoint_file_is_refused_by_name() {
         stderr.contains("checkpoint.safetensors") && stderr.contains("checksum"),
         "{stderr}"
     );
+    // Evaluating nothing, or a checkpoint that is not there: exit 2, naming what is wrong.
+    for (args, needle) in [
+        (vec!["--episodes", "0"], "--episodes"),
+        (vec![], "--checkpoint"),
+    ] {
+        let mut c = bin("learner");
+        c.arg("eval").args(&args).arg("--checkpoint");
+        if args.is_empty() {
+            c.arg(runs.join("no-such/checkpoint.safetensors"));
+        } else {
+            c.arg(&weights);
+        }
+        let out = run(c, LIMIT);
+        let (stdout, stderr) = texts(&out);
+        assert_eq!(out.status.code(), Some(2), "eval {args:?}: {stderr}");
+        assert!(
+            stderr.contains(needle) && !stderr.contains("config.toml"),
+            "{stderr}"
+        );
+        assert!(stdout.is_empty(), "no made-up figures: {stdout}");
+    }
     // The actor's renderer reads the same file: refused too.
     let mut c = bin("actor");
     c.args(["render", "--checkpoint"])
