@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Set up the machine (deploy/bootstrap.sh), then check formatting and run every test of
-# the workspace in release. Extra arguments go to `cargo test` (e.g. a test name filter).
+# Set up the machine (deploy/bootstrap.sh), then check formatting and import circles and
+# run every test of the workspace in release. Extra arguments go to `cargo test` (e.g. a test name filter).
 set -euo pipefail
 if [[ ${1:-} == -h || ${1:-} == --help ]]; then
   sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"
@@ -10,6 +10,8 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 "$root/deploy/bootstrap.sh"
 cd "$root"
 cargo fmt --all -- --check
+# No import circles between files (between files, not only crates): from the `use` lines.
+python3 deploy/import-circles.py
 cargo test --release --workspace --locked "$@"
 if [ $# -eq 0 ]; then
   # With MKL's own vendor check (its other kernels on a CPU not Intel's; the default picks

@@ -19,6 +19,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 /// The checksum list of a full checkpoint directory.
 pub const SUMS: &str = "SHA256SUMS";
 
+/// A compacted checkpoint's replay (`learner compact`): the episodes' actions, in place of
+/// its `replay.bin`.
+pub const COMPACTED_REPLAY: &str = "replay.log.gz";
+
 /// The directory of the checkpoint taken after `episodes` episodes.
 pub fn dir(run_dir: &Path, episodes: u64) -> PathBuf {
     run_dir.join("checkpoints").join(format!("{episodes:010}"))

@@ -3,8 +3,6 @@
 use crate::config::{Config, ConfigError};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 
 /// `--config FILE` and repeated `--set section.key=value`, flattened into each subcommand.
 #[derive(Clone, Debug, Default, clap::Args)]
@@ -34,17 +32,6 @@ pub struct BadInput(pub String);
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
 pub struct Interrupted(pub String);
-
-/// A flag that SIGINT, SIGTERM and SIGHUP (a closed terminal) set, for a process that
-/// stops cleanly on them.
-pub fn termination_flag() -> std::io::Result<Arc<AtomicBool>> {
-    let flag = Arc::new(AtomicBool::new(false));
-    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
-    for signal in [SIGINT, SIGTERM, SIGHUP] {
-        signal_hook::flag::register(signal, flag.clone())?;
-    }
-    Ok(flag)
-}
 
 /// Prints `result`'s error and maps it to the exit code: 2 for bad input (config or
 /// arguments), 130 for an interruption, 1 for anything else.

@@ -242,7 +242,7 @@ impl Bus {
                 .create::<Service>(),
             "node"
         )?;
-        let terminate = ipc!(crate::cli::termination_flag(), "signal handler")?;
+        let terminate = ipc!(crate::signals::termination_flag(), "signal handler")?;
         Ok(Self {
             node,
             run_id: run_id.to_string(),

@@ -14,6 +14,7 @@ pub mod policy;
 pub mod rng;
 pub mod run_lock;
 pub mod seeds;
+pub mod signals;
 pub mod telemetry;
 pub mod transition;
 

@@ -12,7 +12,7 @@
 //! its transitions, so a rebuild whose physics come out differently (another build or
 //! machine) is refused rather than trained on.
 
-use crate::train_local::Pending;
+use crate::pending::Pending;
 use crate::trainer::Trainer;
 use actor::acting::replay_episode;
 use actor::env::{self, Env};
@@ -29,7 +29,7 @@ use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 /// The compacted replay of a checkpoint, in place of its `replay.bin`.
-pub const LOG: &str = "replay.log.gz";
+const LOG: &str = checkpoints::COMPACTED_REPLAY;
 const MAGIC: &[u8; 8] = b"EBERLOG1";
 
 /// The log's header (JSON after the magic): the replay's sampling stream and cut, as

@@ -3,7 +3,7 @@
 //! saved checkpoint (`learner eval`).
 
 use crate::checkpoint::{self, Counters};
-use crate::trainer::dims;
+use crate::dims::dims;
 use actor::acting::{run_episode, Agent};
 use actor::env;
 use common::policy::PolicyWeights;

@@ -1,7 +1,7 @@
 //! PNG charts (plotters' bitmap backend; text through ab_glyph with the system's DejaVu Sans,
 //! which deploy/bootstrap.sh installs if missing).
 
-use crate::results::{Group, RunData};
+use crate::results::{read_csv, Group, RunData};
 use anyhow::Context;
 use plotters::prelude::*;
 use std::collections::BTreeMap;
@@ -32,41 +32,6 @@ pub fn load_font() -> anyhow::Result<()> {
     })
     .clone()
     .map_err(|e| anyhow::anyhow!(e))
-}
-
-/// Rows of a CSV file as column -> value maps; `X.csv` may also be stored as `X.csv.gz`
-/// (as committed results are). An empty file (a run's `eval.csv` before its first
-/// evaluation) has no rows.
-pub fn read_csv(path: &Path) -> anyhow::Result<Vec<BTreeMap<String, String>>> {
-    let gz = path.with_extension("csv.gz");
-    let text = if !path.exists() && gz.exists() {
-        let mut text = String::new();
-        std::io::Read::read_to_string(
-            &mut flate2::read::GzDecoder::new(
-                std::fs::File::open(&gz).with_context(|| format!("reading {}", gz.display()))?,
-            ),
-            &mut text,
-        )
-        .with_context(|| format!("reading {}", gz.display()))?;
-        text
-    } else {
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?
-    };
-    let mut lines = text.lines();
-    let Some(header) = lines.next() else {
-        return Ok(Vec::new());
-    };
-    let header: Vec<&str> = header.split(',').collect();
-    Ok(lines
-        .filter(|l| !l.is_empty())
-        .map(|l| {
-            header
-                .iter()
-                .map(|h| h.to_string())
-                .zip(l.split(',').map(str::to_string))
-                .collect()
-        })
-        .collect())
 }
 
 fn value(row: &BTreeMap<String, String>, key: &str) -> anyhow::Result<f64> {
@@ -145,11 +110,7 @@ fn curves(groups: &[Group], x: XAxis, extract: Extract, bounds: Bounds) -> Vec<C
                     XAxis::EnvSteps => s,
                     XAxis::Episodes => {
                         // The episode count at each point's env steps.
-                        let steps: Vec<f64> = r
-                            .episode_series(&["env_steps"])
-                            .iter()
-                            .map(|p| p.0)
-                            .collect();
+                        let steps = r.episode_ends();
                         s.into_iter()
                             .map(|(at, v)| (steps.partition_point(|&e| e < at) as f64 + 1.0, v))
                             .collect()
@@ -403,8 +364,9 @@ pub fn runs(
     let episodes =
         |cols: &'static [&'static str]| move |r: &RunData| smooth(&r.episode_series(cols), window);
     let eval = |r: &RunData| r.eval_series("success_rate");
-    let band =
-        format!("mean +- std over seeds; training values: moving average over {window} episodes");
+    let band = format!(
+        "mean +- std over seeds; training values: the policy's own episodes (no expert start), moving average over {window}"
+    );
     // Every panel has a curve for every group (empty if a run lacks the column), so the
     // colours and the legend agree.
     let names = labels(&groups, x);
@@ -427,7 +389,7 @@ pub fn runs(
                 &[],
             ),
             (
-                "training success",
+                "training success (the policy's own episodes)",
                 curves(&groups, x, &episodes(&["success"]), RATE),
                 &[],
             ),
@@ -591,21 +553,5 @@ mod tests {
             60_000.0
         );
         assert_eq!(shared_x_end([&missing[..]]), 1.0, "no data at all");
-    }
-
-    #[test]
-    fn csv_rows_by_column_and_an_empty_file_has_none() {
-        let dir = std::env::temp_dir().join(format!("read-csv-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let (empty, full) = (dir.join("eval.csv"), dir.join("episodes.csv"));
-        std::fs::write(&empty, "").unwrap();
-        std::fs::write(&full, "env_steps,success\n100,0\n200,1\n").unwrap();
-        assert!(read_csv(&empty).unwrap().is_empty());
-        let rows = read_csv(&full).unwrap();
-        assert_eq!(rows.len(), 2);
-        assert_eq!(rows[1]["env_steps"], "200");
-        assert_eq!(rows[1]["success"], "1");
-        assert!(read_csv(&dir.join("none.csv")).is_err(), "a missing file");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

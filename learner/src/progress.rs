@@ -116,7 +116,7 @@ fn show(bar: &ProgressBar, p: &Progress, first: bool) {
     }
     let t = p.elapsed_s.max(1e-9);
     bar.set_message(format!(
-        "episode {} | {:.1} episodes/s | {:.0} learner steps/s | weights v{} | last 20: success {:.0} %, return {:.1}",
+        "episode {} | {:.1} episodes/s | {:.0} learner steps/s | weights v{} | policy's last 20: success {:.0} %, return {:.1}",
         p.episodes,
         p.episodes.saturating_sub(p.started_episodes) as f64 / t,
         p.learner_steps.saturating_sub(p.started_learner_steps) as f64 / t,

@@ -3,7 +3,6 @@
 //! lives or how often it reports); labels that name the method and the keys that differ;
 //! and each run's summary figures (what `learner sweep` tabulates and `learner plot` draws).
 
-use crate::plot::read_csv;
 use anyhow::Context;
 use common::config::{Schedule, TemperatureSetting};
 use common::Config;
@@ -63,10 +62,25 @@ impl RunData {
         })
     }
 
-    /// `(env_steps, value)` of `column` over the episodes (the first of `columns` the run
-    /// has); empty if it has none of them.
+    /// `(env_steps, value)` of `column` over the policy's own episodes (those the
+    /// curriculum's expert did not start; the first of `columns` the run has); empty if it
+    /// has none of them.
     pub fn episode_series(&self, columns: &[&str]) -> Vec<(f64, f64)> {
-        series(&self.episodes, columns)
+        let own: Vec<Row> = self
+            .episodes
+            .iter()
+            .filter(|r| !expert_start(r))
+            .cloned()
+            .collect();
+        series(&own, columns)
+    }
+
+    /// The env steps at the end of every training episode, expert-start ones included.
+    pub fn episode_ends(&self) -> Vec<f64> {
+        series(&self.episodes, &["env_steps"])
+            .into_iter()
+            .map(|p| p.0)
+            .collect()
     }
 
     /// `(env_steps, value)` of `column` of `eval.csv`.
@@ -81,6 +95,48 @@ impl RunData {
             .and_then(|r| r.get("env_steps")?.parse().ok())
             .unwrap_or(0.0)
     }
+}
+
+/// Rows of a CSV file as column -> value maps; `X.csv` may also be stored as `X.csv.gz`
+/// (as committed results are). An empty file (a run's `eval.csv` before its first
+/// evaluation) has no rows.
+pub fn read_csv(path: &Path) -> anyhow::Result<Vec<BTreeMap<String, String>>> {
+    let gz = path.with_extension("csv.gz");
+    let text = if !path.exists() && gz.exists() {
+        let mut text = String::new();
+        std::io::Read::read_to_string(
+            &mut flate2::read::GzDecoder::new(
+                std::fs::File::open(&gz).with_context(|| format!("reading {}", gz.display()))?,
+            ),
+            &mut text,
+        )
+        .with_context(|| format!("reading {}", gz.display()))?;
+        text
+    } else {
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?
+    };
+    let mut lines = text.lines();
+    let Some(header) = lines.next() else {
+        return Ok(Vec::new());
+    };
+    let header: Vec<&str> = header.split(',').collect();
+    Ok(lines
+        .filter(|l| !l.is_empty())
+        .map(|l| {
+            header
+                .iter()
+                .map(|h| h.to_string())
+                .zip(l.split(',').map(str::to_string))
+                .collect()
+        })
+        .collect())
+}
+
+/// Whether the curriculum's expert acted the first steps of this episode.
+fn expert_start(r: &Row) -> bool {
+    r.get("expert_steps")
+        .and_then(|v| v.parse::<f64>().ok())
+        .is_some_and(|v| v > 0.0)
 }
 
 fn series(rows: &[Row], columns: &[&str]) -> Vec<(f64, f64)> {
@@ -202,9 +258,9 @@ pub struct Summary {
     /// The area under the evaluation success curve over env steps, as a fraction of the
     /// run's length (the curve starts at 0 success at 0 steps).
     pub success_auc: f64,
-    /// Over the training episodes that end in the last 10 % of the run's env steps: the
-    /// mean paper return per episode, and the grasping and moving terms per env step (the
-    /// task's moving terms summed: Drag has two).
+    /// Over the policy's own training episodes (no expert start) that end in the last
+    /// 10 % of the run's env steps: the mean paper return per episode, and the grasping
+    /// and moving terms per env step (the task's moving terms summed: Drag has two).
     pub last_paper_return: f64,
     pub last_reaching_per_step: f64,
     pub last_grasping_per_step: f64,
@@ -213,10 +269,14 @@ pub struct Summary {
     /// object, m (NaN where the task has none).
     pub last_closest_distance: f64,
     /// Pick-and-Drag: env steps at the first episode end where the mean paper return over
-    /// the last [`RANGE_WINDOW`] episodes is in the paper's range 2 and in range 3
-    /// ([`DRAG_RANGE_BOUNDS`]); `None`: never, or another task.
+    /// the policy's last [`RANGE_WINDOW`] own episodes is in the paper's range 2 and in
+    /// range 3 ([`DRAG_RANGE_BOUNDS`]); `None`: never, or another task.
     pub steps_to_range2: Option<f64>,
     pub steps_to_range3: Option<f64>,
+    /// The share of the training episodes in the last 10 % that the expert started (left
+    /// out of the figures above), and their success rate (NaN without any).
+    pub last_expert_start_share: f64,
+    pub last_expert_start_success: f64,
 }
 
 /// The paper's Pick-and-Drag reward ranges (Fig. 9), in the paper's reward: range 2 is
@@ -255,11 +315,15 @@ pub fn summarize(run: &RunData) -> Summary {
     }
     let end = run.env_steps();
     let value = |r: &Row, k: &str| r.get(k).and_then(|v| v.parse::<f64>().ok());
-    let last: Vec<&Row> = run
+    let (expert, last): (Vec<&Row>, Vec<&Row>) = run
         .episodes
         .iter()
         .filter(|r| value(r, "env_steps").is_some_and(|s| s > 0.9 * end))
-        .collect();
+        .partition(|r| expert_start(r));
+    let expert_successes = expert
+        .iter()
+        .filter(|r| value(r, "success") == Some(1.0))
+        .count();
     let total = |f: &dyn Fn(&Row) -> f64| last.iter().map(|r| f(r)).sum::<f64>();
     let steps = total(&|r| value(r, "length").unwrap_or(0.0));
     let moving = |r: &Row| -> f64 {
@@ -289,6 +353,8 @@ pub fn summarize(run: &RunData) -> Summary {
         final_eval_return: ret.last().map_or(f64::NAN, |p| p.1),
         steps_to_half_success: success.iter().find(|p| p.1 >= 0.5).map(|p| p.0),
         success_auc: if prev.0 > 0.0 { auc / prev.0 } else { 0.0 },
+        last_expert_start_share: expert.len() as f64 / (expert.len() + last.len()).max(1) as f64,
+        last_expert_start_success: expert_successes as f64 / expert.len() as f64,
     }
 }
 
@@ -387,6 +453,25 @@ mod tests {
         assert_eq!(s.last_reaching_per_step, 0.0, "no reaching column: none");
         assert!(s.last_closest_distance.is_nan(), "no closest approach: NaN");
         assert_eq!(s.steps_to_range2, None, "ranges are Pick-and-Drag's");
+        assert_eq!(s.last_expert_start_share, 0.0);
+        // An expert-start episode in the last 10 % is left out of the policy's figures
+        // and counted apart.
+        let mut expert = r.episodes[2].clone();
+        expert.insert("env_steps".into(), "990".into());
+        expert.insert("grasping".into(), "50".into());
+        expert.insert("expert_steps".into(), "12".into());
+        expert.insert("success".into(), "1".into());
+        r.episodes.insert(2, expert);
+        let s = summarize(&r);
+        assert_eq!(
+            s.last_grasping_per_step,
+            4.0 / 100.0,
+            "the expert's grasp is not the policy's"
+        );
+        assert!((s.last_expert_start_share - 1.0 / 3.0).abs() < 1e-12);
+        assert_eq!(s.last_expert_start_success, 1.0);
+        assert_eq!(r.episode_series(&["grasping"]).len(), 3);
+        assert_eq!(r.episode_ends().len(), 4);
         let returns: Vec<(f64, f64)> = [-150.0, -90.0, -80.0, 10.0, 30.0]
             .iter()
             .enumerate()
@@ -403,5 +488,21 @@ mod tests {
         );
         let (m, sd) = mean_std(&[1.0, 3.0]);
         assert_eq!((m, sd), (2.0, 1.0));
+    }
+
+    #[test]
+    fn csv_rows_by_column_and_an_empty_file_has_none() {
+        let dir = std::env::temp_dir().join(format!("read-csv-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (empty, full) = (dir.join("eval.csv"), dir.join("episodes.csv"));
+        std::fs::write(&empty, "").unwrap();
+        std::fs::write(&full, "env_steps,success\n100,0\n200,1\n").unwrap();
+        assert!(read_csv(&empty).unwrap().is_empty());
+        let rows = read_csv(&full).unwrap();
+        assert_eq!(rows.len(), 2);
+        assert_eq!(rows[1]["env_steps"], "200");
+        assert_eq!(rows[1]["success"], "1");
+        assert!(read_csv(&dir.join("none.csv")).is_err(), "a missing file");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -205,7 +205,7 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
 /// on is bad input, as the actors would act that episode again.
 pub fn read_checkpoint(cfg: &Config, run_dir: &Path) -> anyhow::Result<LatestCheckpoint> {
     let checkpoint = Trainer::read_checkpoint(cfg, run_dir)?;
-    if crate::train_local::Pending::held_in(&checkpoint.state.runtime) {
+    if crate::pending::Pending::held_in(&checkpoint.state.runtime) {
         return Err(BadInput(format!(
             "{}: runtime: written by `learner train-local` with an episode acted but not trained on (train.overlap_acting): go on with `learner train-local --resume {}`",
             checkpoint.dir.join("resume.json").display(),

@@ -239,7 +239,7 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<PathBuf> {
     }
     std::fs::create_dir_all(&a.out)
         .map_err(|e| BadInput(format!("--out {}: cannot create it: {e}", a.out.display())))?;
-    let stop = common::cli::termination_flag()?;
+    let stop = common::signals::termination_flag()?;
     let total = jobs.len();
     let done_before = jobs.iter().filter(|j| j.state == State::Done).count();
     eprintln!(
@@ -424,7 +424,7 @@ fn report(
     unfinished: &[String],
 ) -> anyhow::Result<PathBuf> {
     let mut csv = String::from(
-        "config,method,task,seed,env_steps,wall_s,heldout_success,heldout_return,final_eval_success,steps_to_half_success,success_auc,paper_return_last10,reaching_per_step_last10,grasping_per_step_last10,moving_per_step_last10,closest_distance_last10,steps_to_range2,steps_to_range3,cpu\n",
+        "config,method,task,seed,env_steps,wall_s,heldout_success,heldout_return,final_eval_success,steps_to_half_success,success_auc,paper_return_last10,reaching_per_step_last10,grasping_per_step_last10,moving_per_step_last10,closest_distance_last10,steps_to_range2,steps_to_range3,expert_start_share_last10,expert_start_success_last10,cpu\n",
     );
     let mut terms = String::from(
         "| config | method | paper return, last 10 % | reaching / step | grasping / step | moving / step | closest approach, m | env steps to range 2 | env steps to range 3 |\n|---|---|---|---|---|---|---|---|---|\n",
@@ -443,7 +443,7 @@ fn report(
             let wall = wall_seconds(&j.dir);
             let steps_or_never = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
             csv.push_str(&format!(
-                "{label},{},{},{},{},{wall:.0},{:.4},{:.3},{:.4},{},{:.4},{:.3},{:.5},{:.5},{:.5},{:.4},{},{},{}\n",
+                "{label},{},{},{},{},{wall:.0},{:.4},{:.3},{:.4},{},{:.4},{:.3},{:.5},{:.5},{:.5},{:.4},{},{},{:.4},{:.4},{}\n",
                 results::method_label(&j.resolved),
                 j.resolved.run.task.name(),
                 j.seed,
@@ -460,6 +460,8 @@ fn report(
                 s.last_closest_distance,
                 steps_or_never(s.steps_to_range2),
                 steps_or_never(s.steps_to_range3),
+                s.last_expert_start_share,
+                s.last_expert_start_success,
                 cpus(&j.dir)
             ));
             rows.push(RunRow {
@@ -513,7 +515,7 @@ fn report(
         "\nHeld-out success: deterministic episodes of the final policy reset from seeds {HELD_OUT} + run seed (never evaluated during training), on the task's own rules; return in the paper's reward. Env steps to eval success >= 0.5 and the AUC come from the periodic evaluations during training. +- is the standard deviation over seeds (population: divided by the number of seeds).\n"
     ));
     md.push_str(&format!(
-        "\nReward terms over the training episodes that end in the last 10 % of each run's env steps (mean +- std over seeds, then per seed; the closest approach is the gripper's to the object it reaches for (the cube; on Pick-and-Drag the stick), the least in each episode, averaged); a reward range (Pick-and-Drag, in the paper's units) is reached at the first episode end where the mean paper return over the last {} episodes is in it.\n\n{terms}",
+        "\nReward terms over the policy's own training episodes (those the curriculum's expert did not start; results.csv has the share it started and their success) that end in the last 10 % of each run's env steps (mean +- std over seeds, then per seed; the closest approach is the gripper's to the object it reaches for (the cube; on Pick-and-Drag the stick), the least in each episode, averaged); a reward range (Pick-and-Drag, in the paper's units) is reached at the first episode end where the mean paper return over the policy's last {} own episodes is in it.\n\n{terms}",
         results::RANGE_WINDOW
     ));
     if !unfinished.is_empty() {

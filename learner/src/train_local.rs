@@ -5,6 +5,7 @@
 //! With `train.overlap_acting` the next episode is acted on a second thread while the
 //! learner trains. Runtime code only: no loss math here.
 
+use crate::pending::Pending;
 use crate::trainer::{TrainReport, Trainer};
 use actor::acting::{run_episode, Agent, EpisodeSummary};
 use actor::env::{self, Env};
@@ -77,7 +78,7 @@ pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result
         trainer.save_checkpoint(&trained, Pending::value(pending)?)?;
         Ok(())
     };
-    let interrupt = common::cli::termination_flag()?;
+    let interrupt = common::signals::termination_flag()?;
     let interrupted = || interrupt.load(std::sync::atomic::Ordering::Relaxed);
     let mut episode_buf = Vec::new();
     while !trainer.done() && !interrupted() {
@@ -178,38 +179,4 @@ fn act(
     let ep = run_episode(env, agent, seed, fraction, false, id, |t, _| buf.push(*t));
     actor::episode_data::prepare(cfg, buf, seed);
     ep
-}
-
-/// What a train-local checkpoint keeps of its runtime (`resume.json`'s `runtime`): with
-/// `train.overlap_acting`, the episode acted but not trained on yet (its transitions are
-/// in the checkpoint's replay), so the resumed run trains on it next as the stopped one
-/// would have.
-#[derive(Default, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub(crate) struct Pending {
-    episode: Option<EpisodeSummary>,
-}
-
-impl Pending {
-    fn value(episode: &Option<EpisodeSummary>) -> anyhow::Result<serde_json::Value> {
-        Ok(match episode {
-            None => serde_json::Value::Null,
-            Some(_) => serde_json::to_value(Pending {
-                episode: episode.clone(),
-            })?,
-        })
-    }
-
-    /// Whether `runtime` is a train-local one holding an episode not yet trained on,
-    /// which only `train-local --resume` goes on with.
-    pub(crate) fn held_in(runtime: &serde_json::Value) -> bool {
-        Self::read(runtime).is_ok_and(|p| p.episode.is_some())
-    }
-
-    pub(crate) fn read(value: &serde_json::Value) -> anyhow::Result<Self> {
-        Ok(match value {
-            serde_json::Value::Null => Self::default(),
-            v => serde_json::from_value(v.clone())?,
-        })
-    }
 }

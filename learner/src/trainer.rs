@@ -6,6 +6,7 @@
 
 use crate::checkpoint::{self, Counters};
 use crate::demos::Demos;
+use crate::dims::dims;
 use crate::evaluation::{evaluate, evaluate_policy, load_learner, non_finite_policy, EvalReport};
 use crate::metrics::{Csv, CsvPrefix, Means};
 use crate::run_dir::record_config;
@@ -38,7 +39,8 @@ pub struct TrainReport {
     /// reach (a resumed run counts as if it had never stopped).
     pub run_wall_seconds: f64,
     pub learner_seconds: f64,
-    /// Mean return and success rate of the last 20 training episodes.
+    /// Mean return and success rate of the policy's last 20 training episodes (expert-start
+    /// episodes left out).
     pub recent_return: f64,
     pub recent_success: f64,
     /// Update blocks dropped for a non-finite value (`train.on_non_finite = "skip"`).
@@ -57,19 +59,6 @@ pub struct Segment {
     pub to_env_steps: u64,
     pub wall_s: f64,
     pub kernels: KernelPath,
-}
-/// The sizes the learner needs for the env of `cfg`.
-pub fn dims(cfg: &Config, spec: &env::EnvSpec) -> Dims {
-    Dims {
-        state: spec.state_dim,
-        z: spec.z_dim,
-        action: spec.action_dim,
-        skill: if cfg.algo.method.uses_skills() {
-            cfg.diayn.skill_dim
-        } else {
-            0
-        },
-    }
 }
 fn fmt(x: f64) -> String {
     format!("{x:.6}")
@@ -175,7 +164,8 @@ pub struct Progress {
     pub episodes: u64,
     pub learner_steps: u64,
     pub weight_version: u64,
-    /// Mean return and success rate of the last 20 episodes.
+    /// Mean return and success rate of the policy's last 20 episodes (expert-start ones
+    /// left out).
     pub recent_return: f64,
     pub recent_success: f64,
     pub elapsed_s: f64,
@@ -261,7 +251,7 @@ impl Trainer {
             .map_err(|e| BadInput(format!("{}: {e}", state_path.display())))?;
         let (learner, counters) =
             load_learner(cfg, &dir.join("learner.safetensors")).map_err(bad)?;
-        if !dir.join("replay.bin").exists() && dir.join(crate::compact::LOG).exists() {
+        if !dir.join("replay.bin").exists() && dir.join(checkpoints::COMPACTED_REPLAY).exists() {
             return Err(BadInput(format!(
                 "{}: compacted by `learner compact`: `learner train-local --resume {}` rebuilds its replay and goes on",
                 dir.display(),
@@ -655,23 +645,33 @@ impl Trainer {
             row.extend([fmt(ep.closest), fmt(ep.best_fingers)]);
         }
         self.episodes_csv.row(&row)?;
+        // The policy's own episodes under `episode/`, the curriculum's expert-start ones
+        // apart under `expert_start/`: the expert's steps are not the policy's success.
+        let expert_start = ep.expert_steps > 0;
         if let Some(tb) = self.tb.as_mut() {
             let step = c.env_steps;
-            tb.scalar("episode/return", step, ep.reward)?;
-            tb.scalar("episode/paper_return", step, terms.iter().sum())?;
+            let group = if expert_start {
+                "expert_start"
+            } else {
+                "episode"
+            };
+            tb.scalar(&format!("{group}/return"), step, ep.reward)?;
+            tb.scalar(&format!("{group}/paper_return"), step, terms.iter().sum())?;
             for (name, &t) in self.term_names.iter().zip(terms) {
-                tb.scalar(&format!("episode/{name}"), step, t)?;
+                tb.scalar(&format!("{group}/{name}"), step, t)?;
             }
-            tb.scalar("episode/success", step, ep.success as u8 as f64)?;
-            tb.scalar("episode/failure", step, ep.failure as u8 as f64)?;
-            tb.scalar("episode/length", step, ep.length as f64)?;
+            tb.scalar(&format!("{group}/success"), step, ep.success as u8 as f64)?;
+            tb.scalar(&format!("{group}/failure"), step, ep.failure as u8 as f64)?;
+            tb.scalar(&format!("{group}/length"), step, ep.length as f64)?;
             if self.diagnostics {
-                tb.scalar("episode/closest_distance", step, ep.closest)?;
+                tb.scalar(&format!("{group}/closest_distance"), step, ep.closest)?;
             }
         }
-        self.recent.push_back((ep.reward, ep.success));
-        if self.recent.len() > 20 {
-            self.recent.pop_front();
+        if !expert_start {
+            self.recent.push_back((ep.reward, ep.success));
+            if self.recent.len() > 20 {
+                self.recent.pop_front();
+            }
         }
         if self.last_progress.elapsed() > Duration::from_secs(1) {
             self.write_progress(false)?;

@@ -6,7 +6,7 @@
 //! faces of a workspace box around the task's objects.
 
 use super::kinematics::{self as kin};
-use super::ur3::Ur3Task;
+use super::ur3_task::Ur3Task;
 use nalgebra::Vector3;
 
 /// Values per action: grasp-centre velocity x, y, z, yaw rate, gripper (> 0 close).

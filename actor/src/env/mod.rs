@@ -5,6 +5,7 @@ pub mod cartesian;
 pub mod kinematics;
 pub mod pendulum;
 pub mod ur3;
+pub mod ur3_task;
 
 use common::{config::EnvConfig, Task};
 

@@ -13,10 +13,11 @@
 //! works towards +x.
 
 use super::kinematics::{self as kin, JOINTS, TCP_OFFSET};
+pub use super::ur3_task::Ur3Task;
 use super::{cartesian, Env, EnvSpec, Failure, Observation, Outcome, Step, MAX_TERMS};
 use ::nalgebra::Isometry3;
 use common::config::{ActionSpace, EnvConfig};
-use common::{Rng, Task, Transition};
+use common::{Rng, Transition};
 use rapier3d::prelude::*;
 use std::f32::consts::PI;
 
@@ -126,32 +127,6 @@ pub mod state {
     /// The paper's state size of `task` (without the time feature).
     pub fn paper_dim(task: Ur3Task) -> usize {
         target(task) + OBJECT
-    }
-}
-
-/// The two UR3 tasks. Every UR3 function matches on both, so no other task can fall into
-/// one of their arms.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Ur3Task {
-    PickAndLift,
-    PickAndDrag,
-}
-
-impl Ur3Task {
-    /// The UR3 task `task` is, if it is one.
-    pub fn of(task: Task) -> Option<Self> {
-        match task {
-            Task::PickAndLift => Some(Self::PickAndLift),
-            Task::PickAndDrag => Some(Self::PickAndDrag),
-            Task::Pendulum => None,
-        }
-    }
-
-    pub fn task(self) -> Task {
-        match self {
-            Self::PickAndLift => Task::PickAndLift,
-            Self::PickAndDrag => Task::PickAndDrag,
-        }
     }
 }
 
