@@ -96,7 +96,7 @@ common=(--config "$config" --set "runtime.iceoryx2_config=\"$root/configs/iceory
 "$bin/learner" check "${common[@]}" > /dev/null
 if [[ -z $resume && -e $run_dir/config.toml ]]; then
   bad "$run_dir: a run with this id exists: choose another --run-id, or go on with it: --resume $run_dir"
-elif [[ -z $resume && -d $run_dir ]] && [[ -n $(ls -A "$run_dir" | grep -vxE '\.lock|logs') ]]; then
+elif [[ -z $resume && -d $run_dir ]] && [[ -n $(find "$run_dir" -mindepth 1 \( -path "$run_dir/logs" -o -path "$run_dir/.lock" \) -prune -o \( -type f -o -xtype f \) -print -quit) ]]; then
   bad "$run_dir: exists and holds files that are not a run's: nothing is overwritten (choose another --run-id)"
 fi
 # The process generation each actor goes on with (0 for a new run).

@@ -57,15 +57,29 @@ pub fn create_run_dir(cfg: &Config, run_id: Option<&str>) -> anyhow::Result<Path
     Ok(dir)
 }
 
-/// Whether `dir` is missing or holds only what a launcher makes before the run does: its
-/// lock and its logs.
+/// Whether `dir` is missing or holds no data a run would overwrite: no file (or link to
+/// one) outside the launcher's own `.lock` and `logs/`; empty directories and links to
+/// devices may be there.
 fn reusable(dir: &Path) -> bool {
-    match std::fs::read_dir(dir) {
-        Err(_) => !dir.exists(),
-        Ok(entries) => entries.filter_map(Result::ok).all(|e| {
-            [common::run_lock::LOCK_FILE, "logs"].contains(&&*e.file_name().to_string_lossy())
-        }),
+    fn holds_data(path: &Path, top: bool) -> bool {
+        let Ok(entries) = std::fs::read_dir(path) else {
+            return path.exists();
+        };
+        entries.filter_map(Result::ok).any(|e| {
+            let name = e.file_name();
+            if top && [common::run_lock::LOCK_FILE, "logs"].contains(&&*name.to_string_lossy()) {
+                return false;
+            }
+            let p = e.path();
+            match std::fs::symlink_metadata(&p) {
+                Ok(m) if m.is_dir() => holds_data(&p, false),
+                Ok(m) if m.file_type().is_symlink() => p.is_file(),
+                Ok(m) => m.is_file(),
+                Err(_) => true,
+            }
+        })
     }
+    !holds_data(dir, true)
 }
 
 /// The config of the run in `run_dir` (its `config.toml`) with the `--set` overrides of a

@@ -318,6 +318,9 @@ fn the_benchmark_and_claims_scripts_refuse_bad_flags_before_setting_up() {
         ("claims.sh --jobs", "--jobs needs a number"),
         ("claims.sh --variant x", "--variant: expected"),
         ("claims.sh --mkl-dispatch y", "--mkl-dispatch: expected"),
+        ("exploration.sh --regime nope", "--regime: expected"),
+        ("exploration.sh --jobs 0", "--jobs: expected"),
+        ("exploration.sh --seeds 4", "unknown argument --seeds"),
     ] {
         let mut words = line.split(' ');
         let script = root.join("deploy").join(words.next().unwrap());

@@ -166,7 +166,13 @@ fn bad_learner_input_exits_2() {
     c.args(["eval", "--checkpoint", "/no/such/checkpoint.safetensors"]);
     let out = run(c, LIMIT);
     assert_eq!(out.status.code(), Some(2), "{}", texts(&out).1);
-    assert!(texts(&out).1.contains("/no/such/config.toml"));
+    assert!(
+        texts(&out)
+            .1
+            .contains("/no/such/checkpoint.safetensors: no such file"),
+        "the missing checkpoint named, not its config: {}",
+        texts(&out).1
+    );
 }
 
 /// `learner bench-update ARGS --warmup 1 --json`: its JSON report.
@@ -314,7 +320,12 @@ fn a_resumed_run_goes_on_exactly_where_its_checkpoint_stopped() {
     let from = full.join("checkpoints/0000000002");
     let to = part.join("checkpoints/0000000002");
     std::fs::create_dir_all(&to).unwrap();
-    for f in ["learner.safetensors", "replay.bin", "resume.json"] {
+    for f in [
+        "learner.safetensors",
+        "replay.bin",
+        "resume.json",
+        "SHA256SUMS",
+    ] {
         std::fs::copy(from.join(f), to.join(f)).unwrap();
     }
     std::fs::write(part.join("checkpoints/latest"), "0000000002").unwrap();
@@ -561,7 +572,12 @@ fn the_learnable_profile_resumes_exactly() {
     let from = full.join("checkpoints/0000000002");
     let to = part.join("checkpoints/0000000002");
     std::fs::create_dir_all(&to).unwrap();
-    for f in ["learner.safetensors", "replay.bin", "resume.json"] {
+    for f in [
+        "learner.safetensors",
+        "replay.bin",
+        "resume.json",
+        "SHA256SUMS",
+    ] {
         std::fs::copy(from.join(f), to.join(f)).unwrap();
     }
     let state: serde_json::Value =
@@ -690,7 +706,12 @@ fn overlapped_acting_lags_one_update_repeats_and_resumes_exactly() {
     for f in ["config.toml", "episodes.csv", "updates.csv", "eval.csv"] {
         std::fs::copy(full.join(f), part.join(f)).unwrap();
     }
-    for f in ["learner.safetensors", "replay.bin", "resume.json"] {
+    for f in [
+        "learner.safetensors",
+        "replay.bin",
+        "resume.json",
+        "SHA256SUMS",
+    ] {
         std::fs::copy(from.join(f), to.join(f)).unwrap();
     }
     std::fs::write(part.join("checkpoints/latest"), "0000000002").unwrap();
