@@ -93,7 +93,10 @@ run_dir=$runs/$run_id
 common=(--config "$config" --set "runtime.iceoryx2_config=\"$root/configs/iceoryx2.toml\"" "${sets[@]}"
   --set "runtime.run_id=\"$run_id\"" --set "train.runs_dir=\"$runs\"")
 # Bad input stops here with exit code 2: nothing started, nothing written.
-"$bin/learner" check "${common[@]}" > /dev/null
+resolved=$("$bin/learner" check "${common[@]}")
+# One source of truth for the actor count: N if given, else the config's runtime.actors
+# (a --set included).
+actors=$(awk '/^\[runtime\]/ { r = 1; next } /^\[/ { r = 0 } r && $1 == "actors" { print $3 }' <<< "$resolved")
 if [[ -z $resume && -e $run_dir/config.toml ]]; then
   bad "$run_dir: a run with this id exists: choose another --run-id, or go on with it: --resume $run_dir"
 elif [[ -z $resume && -d $run_dir ]] && [[ -n $(find "$run_dir" -mindepth 1 \( -path "$run_dir/logs" -o -path "$run_dir/.lock" \) -prune -o \( -type f -o -xtype f \) -print -quit) ]]; then
@@ -105,7 +108,7 @@ if [[ -n $resume ]]; then
   [[ ${#first_gens[@]} -gt 0 ]] || exit 2
   mode=(--resume)
 else
-  mapfile -t first_gens < <(for ((i = 0; i < ${actors:-1}; i++)); do echo 0; done)
+  mapfile -t first_gens < <(for ((i = 0; i < actors; i++)); do echo 0; done)
   mode=()
 fi
 actors=${#first_gens[@]}
@@ -190,7 +193,10 @@ tail_pid=$!
 
 # A process that ended the run by dying: its name, exit code and last log lines.
 died() { # slot status
-  if (($2 > 128)); then
+  if [[ ${names[$1]} == learner && $2 == 130 ]]; then
+    echo "learner stopped before the end (exit 130; it saved the run as it stood): stopping the run" >&2
+    return
+  elif (($2 > 128)); then
     echo "${names[$1]} died (exit $2, signal $(($2 - 128))): stopping the run; the end of ${logs[$1]}:" >&2
   else
     echo "${names[$1]} failed (exit $2): stopping the run; the end of ${logs[$1]}:" >&2
@@ -268,13 +274,18 @@ for k in "${!pids[@]}"; do
 done
 kill "$tail_pid" 2> /dev/null || true
 wait "$tail_pid" 2> /dev/null || true
+# The summary reaches the user even when stdout went away with Ctrl-C (`| tee log`: tee
+# dies too): a write to a closed pipe fails instead of killing this script, and the line
+# goes to stderr instead.
+trap '' PIPE
+say() { { echo "$*"; } 2> /dev/null || echo "$*" >&2 || true; }
 if [[ -f $run_dir/counters/learner.json ]]; then
-  echo "learner: $(cat "$run_dir/counters/learner.json")"
-  echo "replay:  $(cat "$run_dir/counters/replay.json" 2> /dev/null)"
+  say "learner: $(cat "$run_dir/counters/learner.json")"
+  say "replay:  $(cat "$run_dir/counters/replay.json" 2> /dev/null)"
 fi
-echo "results in $run_dir"
+say "results in $run_dir"
 if [[ $interrupted == 1 || $failed == 1 ]] && [[ -f $run_dir/checkpoints/latest ]]; then
-  echo "go on with: deploy/local.sh --resume $run_dir"
+  say "go on with: deploy/local.sh --resume $run_dir"
 fi
 if [[ $failed == 0 && $interrupted == 1 ]]; then exit 130; fi
 exit $failed

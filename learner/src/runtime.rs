@@ -195,8 +195,19 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
     result?;
 
     let t = trainer.counters();
+    let stopped_early = !trainer.done();
     let report = trainer.finish()?;
     c.settle(t, start.elapsed().as_secs_f64());
+    if stopped_early {
+        // Interrupted (SIGINT/SIGTERM to this process or its launcher): saved, not done.
+        let counters_json = serde_json::to_string(&c)?;
+        cfg.write_counters("learner", &counters_json)?;
+        return Err(common::cli::Interrupted(format!(
+            "learner: stopped at {} of {} env steps: the run is saved; go on with --resume",
+            t.env_steps, cfg.train.total_env_steps
+        ))
+        .into());
+    }
     Ok((report, c))
 }
 

@@ -728,3 +728,118 @@ fn a_full_disk_is_named_and_leaves_no_debris() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_learner_stopped_by_sigterm_ends_the_run_saved_and_not_as_a_success() {
+    // Issue (QA D3): `kill -TERM <learner>` ended a run at 12,600 of 60,000 env steps with
+    // exit 0 and no "go on with" line.
+    let id = unique("learner-term");
+    let mut child = await_first_checkpoint(
+        launch(
+            &id,
+            &["train.total_env_steps=1000000", "train.checkpoint_every=5"],
+        ),
+        &id,
+    );
+    let Some(pid) = pid_of(&id, "learner run") else {
+        kill_run(&mut child, &id);
+        panic!("no learner process for {id}");
+    };
+    let _ = Command::new("kill")
+        .args(["-TERM", &pid.to_string()])
+        .status();
+    let (code, stdout, stderr) = finish(child, &id);
+    assert_ne!(code, Some(0), "stopped early is not a success: {stderr}");
+    let dir = run_dir(&id);
+    assert!(
+        stdout.contains(&format!(
+            "go on with: deploy/local.sh --resume {}",
+            dir.display()
+        )),
+        "{stdout}\n{stderr}"
+    );
+    assert!(
+        stderr.contains("learner stopped before the end"),
+        "{stderr}"
+    );
+    let report = json(dir.join("report.json"));
+    assert!(
+        report["env_steps"].as_u64().unwrap() < 1_000_000,
+        "{report}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_actor_count_of_a_set_alone_is_the_one_started() {
+    // Issue (QA D5): `--set runtime.actors=2` without the positional N started one actor
+    // while the learner waited for two.
+    let id = unique("set-actors");
+    let child = launcher(
+        &["--config", "configs/pendulum/sac.toml", "--run-id", &id],
+        &["runtime.actors=2", "train.total_env_steps=2000"],
+    );
+    let (code, _, stderr) = finish(child, &id);
+    assert_eq!(code, Some(0), "{stderr}");
+    assert!(stderr.contains("2 of 2 actor(s)"), "{stderr}");
+    let dir = run_dir(&id);
+    for a in 0..2 {
+        assert!(
+            dir.join(format!("counters/actor-{a}.json")).exists(),
+            "actor {a} ran"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn ctrl_c_with_stdout_gone_still_exits_130_and_says_how_to_go_on() {
+    // Issue (QA D14): `deploy/local.sh ... | tee log` and Ctrl-C: tee dies with the
+    // launcher's group, the launcher's summary hit the closed pipe, exit 141, no hint.
+    let id = unique("tee");
+    let root = workspace_root();
+    let mut c = Command::new(root.join("deploy/local.sh"));
+    c.args([
+        "1",
+        "--config",
+        "configs/pendulum/sac.toml",
+        "--run-id",
+        &id,
+    ])
+    .args(["--set", "train.total_env_steps=1000000"])
+    .args(["--set", "train.checkpoint_every=5"])
+    .current_dir(&root)
+    .stdin(Stdio::null())
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped());
+    // SAFETY: setsid(2) between fork and exec, async-signal-safe.
+    unsafe {
+        c.pre_exec(|| {
+            if libc::setsid() < 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let mut child = await_first_checkpoint(c.spawn().expect("launch"), &id);
+    // The reader of stdout goes away, as tee does on Ctrl-C.
+    drop(child.stdout.take());
+    let pid = child.id() as i32;
+    assert_eq!(
+        unsafe { libc::getpgid(pid) },
+        pid,
+        "the launcher leads its group"
+    );
+    unsafe { libc::kill(-pid, libc::SIGINT) };
+    let (code, _, stderr) = finish(child, &id);
+    assert_eq!(code, Some(130), "{stderr}");
+    let dir = run_dir(&id);
+    assert!(
+        stderr.contains(&format!(
+            "go on with: deploy/local.sh --resume {}",
+            dir.display()
+        )),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
