@@ -141,6 +141,7 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
                 ipc::wait(&ports.listener, Duration::from_millis(100));
                 continue;
             }
+            arrivals.silence.warn_stragglers();
             // Across actors in the order they were sent (one drain may return one
             // publisher's whole queue first). Sync: one episode end, then new weights;
             // async: every pending one, then new weights once.
@@ -536,16 +537,33 @@ impl Silence {
                 self.silent(Duration::ZERO).join(", ")
             ));
         }
-        let silent = self.silent(SILENCE_WARNING);
-        if !silent.is_empty() && self.warned.elapsed() >= SILENCE_WARNING {
-            self.warned = Instant::now();
+        if let Some(silent) = self.newly_silent() {
             tracing::warn!(
-                "learner: waiting for episodes: silent {}; the run is saved and stopped after {:.0} s without any",
-                silent.join(", "),
+                "learner: waiting for episodes: silent {silent}; the run is saved and stopped after {:.0} s without any",
                 self.timeout.as_secs_f64()
             );
         }
         None
+    }
+
+    /// While other actors send episodes: names an actor silent for [`SILENCE_WARNING`]
+    /// (stopped or stalled; the run goes on with the others).
+    fn warn_stragglers(&mut self) {
+        if let Some(silent) = self.newly_silent() {
+            tracing::warn!(
+                "learner: silent {silent} while the other actors send episodes (stopped or stalled?); training goes on with theirs"
+            );
+        }
+    }
+
+    /// The actors silent for longer than [`SILENCE_WARNING`], at most once per that time.
+    fn newly_silent(&mut self) -> Option<String> {
+        let silent = self.silent(SILENCE_WARNING);
+        if silent.is_empty() || self.warned.elapsed() < SILENCE_WARNING {
+            return None;
+        }
+        self.warned = Instant::now();
+        Some(silent.join(", "))
     }
 }
 

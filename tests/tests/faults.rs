@@ -843,3 +843,62 @@ fn ctrl_c_with_stdout_gone_still_exits_130_and_says_how_to_go_on() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_stalled_actor_among_live_ones_is_named() {
+    // Issue (QA D13): of two actors, one stopped ~25 s got no warning: the learner trained
+    // on the other's episodes and never named it.
+    let id = unique("straggler");
+    let mut child = launcher(
+        &[
+            "2",
+            "--config",
+            "configs/pendulum/sac.toml",
+            "--run-id",
+            &id,
+        ],
+        &[
+            "train.total_env_steps=1000000",
+            "algo.gradient_steps=5",
+            "train.checkpoint_every=100000",
+        ],
+    );
+    let dir = run_dir(&id);
+    let log = || std::fs::read_to_string(dir.join("logs/learner.log")).unwrap_or_default();
+    let start = Instant::now();
+    let second = loop {
+        let out = Command::new("pgrep")
+            .args(["-f", &format!("actor run.*run_id=\"{id}\".*--actor 1 ")])
+            .output()
+            .unwrap();
+        let pid = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .next()
+            .map(str::to_string);
+        if let Some(pid) = pid.filter(|_| log().contains("training")) {
+            break pid;
+        }
+        if start.elapsed() > Duration::from_secs(60) {
+            kill_run(&mut child, &id);
+            panic!(
+                "actor 1 or training never started\n{}",
+                tests::run_logs(&dir)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let _ = Command::new("kill").args(["-STOP", &second]).status();
+    let named = Instant::now();
+    while !log().contains("silent actor 1") && named.elapsed() < Duration::from_secs(40) {
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let _ = Command::new("kill").args(["-CONT", &second]).status();
+    kill_run(&mut child, &id);
+    let _ = child.wait();
+    let text = log();
+    assert!(
+        text.contains("silent actor 1") && text.contains("while the other actors send episodes"),
+        "the learner names the stopped actor: {text}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
