@@ -202,6 +202,12 @@ died() { # slot status
     echo "${names[$1]} failed (exit $2): stopping the run; the end of ${logs[$1]}:" >&2
   fi
   tail -n 5 "${logs[$1]}" 2> /dev/null | sed 's/^/  /' >&2 || true
+  # A full disk also silences the process's own log: name it here.
+  local free
+  free=$(df --output=avail "$run_dir" 2> /dev/null | tail -n 1 | tr -d ' ')
+  if [[ $free =~ ^[0-9]+$ ]] && ((free < 1024)); then
+    echo "  the disk of $run_dir has $free KiB free (No space left on device): free space, then go on with the last checkpoint" >&2
+  fi
 }
 stopping=0
 stop_all() {

@@ -55,8 +55,11 @@ pub fn commit(run_dir: &Path, episodes: u64, keep: usize) -> std::io::Result<()>
     let root = run_dir.join("checkpoints");
     let name = format!("{episodes:010}");
     let tmp = root.join("latest.tmp");
-    std::fs::write(&tmp, &name)?;
-    std::fs::rename(&tmp, root.join("latest"))?;
+    std::fs::write(&tmp, &name)
+        .and_then(|()| std::fs::rename(&tmp, root.join("latest")))
+        .inspect_err(|_| {
+            let _ = std::fs::remove_file(&tmp);
+        })?;
     let mut all: Vec<String> = std::fs::read_dir(&root)?
         .filter_map(|e| e.ok())
         .filter(|e| e.path().is_dir())

@@ -34,16 +34,18 @@ pub struct BadInput(pub String);
 pub struct Interrupted(pub String);
 
 /// Prints `result`'s error and maps it to the exit code: 2 for bad input (config or
-/// arguments), 130 for an interruption, 1 for anything else.
+/// arguments), 130 for an interruption, 1 for anything else. A stderr that cannot be
+/// written (a log on a full disk) loses the message, never the exit code.
 pub fn exit_code(result: anyhow::Result<()>) -> ExitCode {
+    use std::io::Write;
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) if e.is::<Interrupted>() => {
-            eprintln!("{e:#}");
+            let _ = writeln!(std::io::stderr(), "{e:#}");
             ExitCode::from(130)
         }
         Err(e) => {
-            eprintln!("error: {e:#}");
+            let _ = writeln!(std::io::stderr(), "error: {e:#}");
             let bad_input = e
                 .chain()
                 .any(|c| c.is::<ConfigError>() || c.is::<BadInput>());

@@ -1,6 +1,7 @@
 //! The `learner` command line: flags lower into one [`common::Config`].
 
 use crate::{evaluation, run_dir, train_local};
+use anyhow::Context;
 use clap::{Parser, Subcommand};
 use common::cli::ConfigArgs;
 use std::path::PathBuf;
@@ -187,12 +188,16 @@ pub enum Command {
     },
 }
 
+/// Prints a report on stdout; a stdout that cannot be written (a log on a full disk) is
+/// an error naming it, not a panic.
 fn print<T: serde::Serialize + std::fmt::Debug>(value: &T, json: bool) -> anyhow::Result<()> {
-    if json {
-        println!("{}", serde_json::to_string(value)?);
+    use std::io::Write;
+    let text = if json {
+        serde_json::to_string(value)?
     } else {
-        println!("{value:#?}");
-    }
+        format!("{value:#?}")
+    };
+    writeln!(std::io::stdout(), "{text}").context("writing the report to stdout")?;
     Ok(())
 }
 

@@ -53,7 +53,12 @@ pub fn create_run_dir(cfg: &Config, run_id: Option<&str>) -> anyhow::Result<Path
         ))
     })?;
     common::run_lock::lock(&dir)?;
-    std::fs::write(dir.join("config.toml"), cfg.to_toml())?;
+    let config = dir.join("config.toml");
+    std::fs::write(&config, cfg.to_toml()).map_err(|e| {
+        // No half-written config: the directory stays reusable for the same id.
+        let _ = std::fs::remove_file(&config);
+        anyhow::anyhow!("{}: {e}", config.display())
+    })?;
     Ok(dir)
 }
 

@@ -15,6 +15,7 @@ use crate::checkpoint::Counters;
 use crate::run_dir::create_run_dir;
 use crate::trainer::{LatestCheckpoint, TrainReport, Trainer};
 use actor::acting::EpisodeSummary;
+use common::checkpoints;
 use common::cli::BadInput;
 use common::config::Mode;
 use common::cut::Cut;
@@ -193,6 +194,14 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
     });
     // Whatever happened, tell every process the run is over.
     ports.shutdown();
+    if result.is_err() {
+        // The counters as they stood, for the launcher's summary (best effort: the error
+        // may be the full disk itself).
+        c.settle(trainer.counters(), start.elapsed().as_secs_f64());
+        if let Ok(json) = serde_json::to_string(&c) {
+            let _ = cfg.write_counters("learner", &json);
+        }
+    }
     result?;
 
     let t = trainer.counters();
@@ -367,6 +376,29 @@ impl Ports {
     /// A full checkpoint: replay saves the transitions of the accounted episodes, then the
     /// learner its state beside them.
     fn save_full(
+        &self,
+        trainer: &mut Trainer,
+        accounted: &Cut,
+        c: &mut LearnerCounters,
+        start: Instant,
+    ) -> anyhow::Result<()> {
+        let dir = trainer.checkpoint_dir();
+        self.try_save_full(trainer, accounted, c, start)
+            .inspect_err(|_| {
+                // A checkpoint that did not become `latest` is not one: nothing of it is
+                // left (`checkpoints/latest` still names the last good one).
+                let run_dir = dir
+                    .parent()
+                    .and_then(Path::parent)
+                    .unwrap_or(Path::new("."));
+                let latest = checkpoints::latest(run_dir).ok();
+                if latest.as_deref() != Some(dir.as_path()) {
+                    let _ = std::fs::remove_dir_all(&dir);
+                }
+            })
+    }
+
+    fn try_save_full(
         &self,
         trainer: &mut Trainer,
         accounted: &Cut,

@@ -740,8 +740,12 @@ impl Trainer {
             started_learner_steps: self.started.learner_steps,
         };
         let tmp = self.run_dir.join("progress.json.tmp");
-        std::fs::write(&tmp, serde_json::to_string(&p)?)?;
-        std::fs::rename(&tmp, self.run_dir.join("progress.json"))?;
+        std::fs::write(&tmp, serde_json::to_string(&p)?)
+            .and_then(|()| std::fs::rename(&tmp, self.run_dir.join("progress.json")))
+            .inspect_err(|_| {
+                let _ = std::fs::remove_file(&tmp);
+            })
+            .with_context(|| format!("{}: writing the progress", tmp.display()))?;
         self.last_progress = Instant::now();
         Ok(())
     }

@@ -902,3 +902,72 @@ fn a_stalled_actor_among_live_ones_is_named() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_disk_that_fills_up_mid_run_is_named_and_leaves_no_debris() {
+    // Issue (QA D10): on a 100 % full disk the learner panicked (exit 101), the launcher
+    // said only "learner failed (exit 101)", progress.json.tmp was left and a failed
+    // checkpoint left an empty checkpoints/<n>/. A small tmpfs is the disk here.
+    let id = unique("fills");
+    let disk = std::env::temp_dir().join(format!("ebe-small-disk-{}", std::process::id()));
+    std::fs::create_dir_all(&disk).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=3m", "tmpfs"])
+        .arg(&disk)
+        .status()
+        .is_ok_and(|s| s.success());
+    if !mounted {
+        eprintln!("cannot mount a tmpfs here (not root?): the small-disk case is not run");
+        return;
+    }
+    let runs = disk.to_str().unwrap().to_string();
+    let child = launcher(
+        &[
+            "1",
+            "--config",
+            "configs/pendulum/sac.toml",
+            "--run-id",
+            &id,
+            "--runs",
+            &runs,
+        ],
+        &[
+            "train.total_env_steps=1000000",
+            "algo.gradient_steps=5",
+            "train.checkpoint_every=5",
+            "train.keep_checkpoints=100",
+        ],
+    );
+    let (code, _, stderr) = finish(child, &id);
+    let dir = disk.join(&id);
+    let mut debris = Vec::new();
+    let mut empty_checkpoints = Vec::new();
+    fn walk(d: &std::path::Path, debris: &mut Vec<String>, empty: &mut Vec<String>) {
+        for e in std::fs::read_dir(d).into_iter().flatten().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                if p.parent().is_some_and(|q| q.ends_with("checkpoints"))
+                    && !p.join("SHA256SUMS").exists()
+                {
+                    empty.push(p.display().to_string());
+                }
+                walk(&p, debris, empty);
+            } else if p.extension().is_some_and(|x| x == "tmp") {
+                debris.push(p.display().to_string());
+            }
+        }
+    }
+    walk(&dir, &mut debris, &mut empty_checkpoints);
+    let latest = std::fs::read_to_string(dir.join("checkpoints/latest")).ok();
+    let _ = Command::new("umount").arg(&disk).status();
+    std::fs::remove_dir_all(&disk).ok();
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(!stderr.contains("exit 101"), "no panic: {stderr}");
+    assert!(stderr.contains("No space left on device"), "{stderr}");
+    assert!(debris.is_empty(), "left behind: {debris:?}");
+    assert!(
+        empty_checkpoints.is_empty(),
+        "incomplete checkpoints: {empty_checkpoints:?}"
+    );
+    assert!(latest.is_some(), "the last good checkpoint stays: {stderr}");
+}
