@@ -23,6 +23,12 @@
 #   --host NAME     this host's name in the bridge's messages (default: hostname)
 #   --runs DIR      where run directories go (default: runs/ of the project)
 set -euo pipefail
+# A shell started from a script's `cmd &` (or with `trap "" INT`) inherits SIGINT, and maybe
+# SIGTERM and SIGHUP, ignored, and bash cannot trap a signal ignored at its start: start
+# again with them at their defaults, so that Ctrl-C and kill reach the traps below.
+if (( 0x$(awk '/^SigIgn/ { print $2 }' /proc/$$/status) & 0x4003 )); then
+  exec env --default-signal=SIGINT,SIGTERM,SIGHUP "$0" "$@"
+fi
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 actors=
 config=
@@ -210,8 +216,10 @@ died() { # slot status
   fi
 }
 stopping=0
+stop_since=
 stop_all() {
   stopping=1
+  stop_since=${stop_since:-$SECONDS}
   for pid in "${pids[@]}"; do [[ $pid != 0 ]] && kill -TERM "$pid" 2> /dev/null || true; done
 }
 interrupted=0
@@ -248,6 +256,14 @@ while kill -0 "$learner_pid" 2> /dev/null; do
   done
   # A terminal's Ctrl-C reaches this sleep too: under set -e its exit status would end the
   # script before the learner has saved.
+  # A learner that does not stop within a minute of being asked (stopped with SIGSTOP,
+  # or hung) is killed: a TERM is held while a process is stopped, so it is woken first.
+  if [[ $stopping == 1 ]] && ((SECONDS - stop_since > 60)); then
+    echo "the learner did not stop within 60 s of being asked (stopped or stalled?): killing it; the run stays as its last checkpoint left it" >&2
+    kill -CONT "$learner_pid" 2> /dev/null || true
+    kill -KILL "$learner_pid" 2> /dev/null || true
+    failed=1
+  fi
   sleep 0.5 || true
 done
 status=0

@@ -971,3 +971,94 @@ fn a_disk_that_fills_up_mid_run_is_named_and_leaves_no_debris() {
     );
     assert!(latest.is_some(), "the last good checkpoint stays: {stderr}");
 }
+
+#[test]
+fn a_stopped_learner_ends_the_run_within_a_bound() {
+    // Issue (QA D2): with the learner stopped (SIGSTOP) replay gave up and exited, and the
+    // launcher waited forever, deaf to SIGTERM and SIGINT, nothing saved.
+    let id = unique("stopped-learner");
+    let child = await_first_checkpoint(
+        launch(
+            &id,
+            &[
+                "train.total_env_steps=1000000",
+                "train.checkpoint_every=5",
+                "runtime.peer_timeout=5",
+            ],
+        ),
+        &id,
+    );
+    let learner = pid_of(&id, "learner run").expect("the learner runs");
+    let _ = Command::new("kill")
+        .args(["-STOP", &learner.to_string()])
+        .status();
+    let (code, stdout, stderr) = finish(child, &id);
+    let _ = Command::new("kill")
+        .args(["-KILL", &learner.to_string()])
+        .stderr(Stdio::null())
+        .status();
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(stderr.contains("the learner did not stop"), "{stderr}");
+    let dir = run_dir(&id);
+    assert!(
+        stdout.contains(&format!(
+            "go on with: deploy/local.sh --resume {}",
+            dir.display()
+        )),
+        "{stdout}"
+    );
+    // The last checkpoint is intact: a resume takes it.
+    let mut check = tests::bin("learner");
+    check.args(["resume-check", dir.to_str().unwrap()]);
+    let out = tests::run(check, Duration::from_secs(60));
+    assert!(out.status.success(), "{}", texts(&out).1);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_launcher_started_with_sigint_ignored_still_stops_on_ctrl_c() {
+    // Issue (QA D4): `trap "" INT; exec deploy/local.sh ...` (or `cmd &` in a script)
+    // could not be stopped by SIGINT: a bash trap cannot catch a signal ignored at start.
+    let id = unique("ignored");
+    let root = workspace_root();
+    let mut c = Command::new(root.join("deploy/local.sh"));
+    c.args([
+        "1",
+        "--config",
+        "configs/pendulum/sac.toml",
+        "--run-id",
+        &id,
+    ])
+    .args(["--set", "train.total_env_steps=1000000"])
+    .args(["--set", "train.checkpoint_every=5"])
+    .current_dir(&root)
+    .stdin(Stdio::null())
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped());
+    // SAFETY: setsid(2) and signal(2) between fork and exec, async-signal-safe.
+    unsafe {
+        c.pre_exec(|| {
+            if libc::setsid() < 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            libc::signal(libc::SIGINT, libc::SIG_IGN);
+            libc::signal(libc::SIGHUP, libc::SIG_IGN);
+            Ok(())
+        });
+    }
+    let child = await_first_checkpoint(c.spawn().expect("launch"), &id);
+    let pid = child.id() as i32;
+    assert_eq!(
+        unsafe { libc::getpgid(pid) },
+        pid,
+        "the launcher leads its group"
+    );
+    unsafe { libc::kill(-pid, libc::SIGINT) };
+    let (code, stdout, stderr) = finish(child, &id);
+    assert_eq!(code, Some(130), "{stderr}");
+    assert!(
+        stdout.contains("go on with: deploy/local.sh --resume"),
+        "{stdout}"
+    );
+    std::fs::remove_dir_all(run_dir(&id)).ok();
+}
