@@ -216,6 +216,15 @@ fn async_actors_are_accounted_in_send_order_and_held_to_the_ratio() {
             && played <= budget + (backlog + 1) * actors as u64 * length,
         "played {played}: {learner}"
     );
+    // Per actor (what async promises, docs/runtime.md): no actor plays more than the
+    // backlog and the one it is playing beyond what the learner accounted of it.
+    for (a, &accounted) in per_actor.iter().enumerate() {
+        let played_a = u(&c.counters(&format!("actor-{a}")), "env_steps");
+        assert!(
+            played_a <= (accounted + backlog + 1) * length,
+            "actor {a} played {played_a} env steps, {accounted} episodes accounted: {learner}"
+        );
+    }
     // Each trained episode got exactly its 25 steps (replay holds min_replay first).
     let steps = u(&learner, "learner_steps");
     assert!(
