@@ -105,7 +105,7 @@ resolved=$("$bin/learner" check "${common[@]}")
 actors=$(awk '/^\[runtime\]/ { r = 1; next } /^\[/ { r = 0 } r && $1 == "actors" { print $3 }' <<< "$resolved")
 if [[ -z $resume && -e $run_dir/config.toml ]]; then
   bad "$run_dir: a run with this id exists: choose another --run-id, or go on with it: --resume $run_dir"
-elif [[ -z $resume && -d $run_dir ]] && [[ -n $(find "$run_dir" -mindepth 1 \( -path "$run_dir/logs" -o -path "$run_dir/.lock" \) -prune -o \( -type f -o -xtype f \) -print -quit) ]]; then
+elif [[ -z $resume && -d $run_dir ]] && [[ -n $(find "$run_dir" -mindepth 1 \( -path "$run_dir/logs" -o -path "$run_dir/counters" -o -path "$run_dir/.lock" \) -prune -o \( -type f -o -xtype f \) -print -quit) ]]; then
   bad "$run_dir: exists and holds files that are not a run's: nothing is overwritten (choose another --run-id)"
 fi
 # The process generation each actor goes on with (0 for a new run).

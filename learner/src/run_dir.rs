@@ -63,8 +63,9 @@ pub fn create_run_dir(cfg: &Config, run_id: Option<&str>) -> anyhow::Result<Path
 }
 
 /// Whether `dir` is missing or holds no data a run would overwrite: no file (or link to
-/// one) outside the launcher's own `.lock` and `logs/`; empty directories and links to
-/// devices may be there.
+/// one) outside what a launch makes before the learner does (its `.lock`, the processes'
+/// `logs/`, and `counters/`, which replay and the actors write from their start); empty
+/// directories and links to devices may be there.
 fn reusable(dir: &Path) -> bool {
     fn holds_data(path: &Path, top: bool) -> bool {
         let Ok(entries) = std::fs::read_dir(path) else {
@@ -72,7 +73,10 @@ fn reusable(dir: &Path) -> bool {
         };
         entries.filter_map(Result::ok).any(|e| {
             let name = e.file_name();
-            if top && [common::run_lock::LOCK_FILE, "logs"].contains(&&*name.to_string_lossy()) {
+            if top
+                && [common::run_lock::LOCK_FILE, "logs", "counters"]
+                    .contains(&&*name.to_string_lossy())
+            {
                 return false;
             }
             let p = e.path();

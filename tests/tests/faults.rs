@@ -607,35 +607,38 @@ fn ctrl_c_from_a_terminal_saves_the_run_and_says_how_to_go_on() {
     }
 }
 
-/// A launch in a session of its own, stopped by `signal` to its whole process group.
-fn stopped_by_a_terminal(signal: i32) {
-    let id = unique("terminal");
+/// `deploy/local.sh 1` for Pendulum as run `id`, in a session and process group of its own
+/// (as a terminal gives a job), output captured, with `ignored` signals set to be ignored
+/// (as `cmd &` in a script or `trap "" INT` pass them on).
+fn launch_in_own_session(id: &str, ignored: &'static [i32]) -> std::process::Child {
     let root = workspace_root();
     let mut c = Command::new(root.join("deploy/local.sh"));
-    c.args([
-        "1",
-        "--config",
-        "configs/pendulum/sac.toml",
-        "--run-id",
-        &id,
-    ])
-    .args(["--set", "train.total_env_steps=1000000"])
-    .args(["--set", "train.checkpoint_every=5"])
-    .current_dir(&root)
-    .stdin(Stdio::null())
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped());
-    // A session and process group of its own, as a terminal gives a job.
-    // SAFETY: setsid(2) between fork and exec, async-signal-safe.
+    c.args(["1", "--config", "configs/pendulum/sac.toml", "--run-id", id])
+        .args(["--set", "train.total_env_steps=1000000"])
+        .args(["--set", "train.checkpoint_every=5"])
+        .current_dir(&root)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    // SAFETY: setsid(2) and signal(2) between fork and exec, async-signal-safe.
     unsafe {
-        c.pre_exec(|| {
+        c.pre_exec(move || {
             if libc::setsid() < 0 {
                 return Err(std::io::Error::last_os_error());
+            }
+            for &signal in ignored {
+                libc::signal(signal, libc::SIG_IGN);
             }
             Ok(())
         });
     }
-    let child = await_first_checkpoint(c.spawn().expect("launch"), &id);
+    c.spawn().expect("launch")
+}
+
+/// A launch in a session of its own, stopped by `signal` to its whole process group.
+fn stopped_by_a_terminal(signal: i32) {
+    let id = unique("terminal");
+    let child = await_first_checkpoint(launch_in_own_session(&id, &[]), &id);
     let pid = child.id() as i32;
     // Never signal a group that is not the launcher's own (it would reach this test).
     assert_eq!(
@@ -797,31 +800,7 @@ fn ctrl_c_with_stdout_gone_still_exits_130_and_says_how_to_go_on() {
     // Issue (QA D14): `deploy/local.sh ... | tee log` and Ctrl-C: tee dies with the
     // launcher's group, the launcher's summary hit the closed pipe, exit 141, no hint.
     let id = unique("tee");
-    let root = workspace_root();
-    let mut c = Command::new(root.join("deploy/local.sh"));
-    c.args([
-        "1",
-        "--config",
-        "configs/pendulum/sac.toml",
-        "--run-id",
-        &id,
-    ])
-    .args(["--set", "train.total_env_steps=1000000"])
-    .args(["--set", "train.checkpoint_every=5"])
-    .current_dir(&root)
-    .stdin(Stdio::null())
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped());
-    // SAFETY: setsid(2) between fork and exec, async-signal-safe.
-    unsafe {
-        c.pre_exec(|| {
-            if libc::setsid() < 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
-    }
-    let mut child = await_first_checkpoint(c.spawn().expect("launch"), &id);
+    let mut child = await_first_checkpoint(launch_in_own_session(&id, &[]), &id);
     // The reader of stdout goes away, as tee does on Ctrl-C.
     drop(child.stdout.take());
     let pid = child.id() as i32;
@@ -1020,33 +999,10 @@ fn a_launcher_started_with_sigint_ignored_still_stops_on_ctrl_c() {
     // Issue (QA D4): `trap "" INT; exec deploy/local.sh ...` (or `cmd &` in a script)
     // could not be stopped by SIGINT: a bash trap cannot catch a signal ignored at start.
     let id = unique("ignored");
-    let root = workspace_root();
-    let mut c = Command::new(root.join("deploy/local.sh"));
-    c.args([
-        "1",
-        "--config",
-        "configs/pendulum/sac.toml",
-        "--run-id",
+    let child = await_first_checkpoint(
+        launch_in_own_session(&id, &[libc::SIGINT, libc::SIGHUP]),
         &id,
-    ])
-    .args(["--set", "train.total_env_steps=1000000"])
-    .args(["--set", "train.checkpoint_every=5"])
-    .current_dir(&root)
-    .stdin(Stdio::null())
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped());
-    // SAFETY: setsid(2) and signal(2) between fork and exec, async-signal-safe.
-    unsafe {
-        c.pre_exec(|| {
-            if libc::setsid() < 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            libc::signal(libc::SIGINT, libc::SIG_IGN);
-            libc::signal(libc::SIGHUP, libc::SIG_IGN);
-            Ok(())
-        });
-    }
-    let child = await_first_checkpoint(c.spawn().expect("launch"), &id);
+    );
     let pid = child.id() as i32;
     assert_eq!(
         unsafe { libc::getpgid(pid) },
