@@ -138,7 +138,7 @@ fn write_whole(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 
 /// The run-wide metadata: method, task, sizes, and how the network computes.
 fn metadata(cfg: &Config) -> HashMap<String, String> {
-    let spec = env::make(cfg.run.task, &cfg.env).spec().clone();
+    let spec = env::spec(cfg.run.task, &cfg.env);
     let skill = if cfg.algo.method.uses_skills() {
         cfg.diayn.skill_dim
     } else {

@@ -280,9 +280,9 @@ mod tests {
     #[test]
     fn weights_of_another_layout_are_refused() {
         let cfg = Config::default();
-        let lift = env::make(common::Task::PickAndLift, &cfg.env);
-        let drag = env::make(common::Task::PickAndDrag, &cfg.env);
-        let (mine, theirs) = (layouts(&cfg, lift.spec()), layouts(&cfg, drag.spec()));
+        let lift = env::spec(common::Task::PickAndLift, &cfg.env);
+        let drag = env::spec(common::Task::PickAndDrag, &cfg.env);
+        let (mine, theirs) = (layouts(&cfg, &lift), layouts(&cfg, &drag));
         let mut header = WeightsHeader {
             policies: 1,
             ..Default::default()

@@ -13,7 +13,7 @@ use std::path::Path;
 /// The run config beside `checkpoint` and an agent acting with its policies.
 pub fn load(checkpoint: &Path) -> anyhow::Result<(Config, Agent)> {
     let (cfg, weights) = policies(checkpoint)?;
-    let spec = env::make(cfg.run.task, &cfg.env).spec().clone();
+    let spec = env::spec(cfg.run.task, &cfg.env);
     let mut agent = Agent::new(&cfg, &spec);
     agent
         .set_weights(0, weights)
@@ -43,7 +43,7 @@ pub fn policies(checkpoint: &Path) -> anyhow::Result<(Config, Vec<PolicyWeights>
             checkpoint.display()
         ))
     })?;
-    let spec = env::make(cfg.run.task, &cfg.env).spec().clone();
+    let spec = env::spec(cfg.run.task, &cfg.env);
     let layouts = crate::process::layouts(&cfg, &spec);
     let mut weights = Vec::new();
     for (layout, name) in layouts.into_iter().zip(common::policy::CHECKPOINT_POLICIES) {

@@ -129,10 +129,9 @@ pub fn load_learner(
     cfg: &Config,
     checkpoint_path: &Path,
 ) -> anyhow::Result<(Box<dyn Learner>, Counters)> {
-    let env = env::make(cfg.run.task, &cfg.env);
     let mut learner = methods::build(
         cfg,
-        dims(cfg, env.spec()),
+        dims(cfg, &env::spec(cfg.run.task, &cfg.env)),
         seeds::learner_seed(cfg.run.seed),
     );
     let c = checkpoint::load(checkpoint_path, learner.as_mut())?;

@@ -230,7 +230,7 @@ impl Trainer {
     /// A trainer for a new run in `run_dir`.
     pub fn new(cfg: &Config, run_dir: &Path) -> anyhow::Result<Self> {
         tch::set_num_threads(cfg.train.threads as i32);
-        let spec = env::make(cfg.run.task, &cfg.env).spec().clone();
+        let spec = env::spec(cfg.run.task, &cfg.env);
         let episodes_csv = Csv::create(&run_dir.join("episodes.csv"), &episode_columns(&spec))?;
         let eval_csv = Csv::create(&run_dir.join("eval.csv"), &eval_columns(cfg.algo.method))?;
         let learner = methods::build(cfg, dims(cfg, &spec), seeds::learner_seed(cfg.run.seed));
@@ -260,7 +260,7 @@ impl Trainer {
             .into());
         }
         replay::snapshot::check(&dir.join("replay.bin")).map_err(bad)?;
-        let spec = env::make(cfg.run.task, &cfg.env).spec().clone();
+        let spec = env::spec(cfg.run.task, &cfg.env);
         let prefix = |name: &str, header: Option<&[&str]>, rows: u64| {
             Csv::read_prefix(&run_dir.join(name), header, rows).map_err(bad)
         };
@@ -858,8 +858,7 @@ mod tests {
     #[test]
     fn episode_columns_are_unique_for_every_task() {
         for task in [Task::PickAndLift, Task::PickAndDrag, Task::Pendulum] {
-            let env = env::make(task, &Default::default());
-            let columns = episode_columns(env.spec());
+            let columns = episode_columns(&env::spec(task, &Default::default()));
             let unique: std::collections::BTreeSet<_> = columns.iter().collect();
             assert_eq!(unique.len(), columns.len(), "{task:?}: {columns:?}");
         }

@@ -93,11 +93,45 @@ pub trait Env: Send {
     fn step(&mut self, action: &[f32]) -> Step;
 }
 
+/// What an env of `task` under `cfg` looks like from outside (sizes, action space, reward
+/// terms), without building it: the networks, CSVs and exports need only this.
+pub fn spec(task: Task, cfg: &EnvConfig) -> EnvSpec {
+    match task {
+        Task::Pendulum => pendulum::spec(cfg.max_steps),
+        Task::PickAndLift => ur3::spec(ur3::Ur3Task::PickAndLift, cfg),
+        Task::PickAndDrag => ur3::spec(ur3::Ur3Task::PickAndDrag, cfg),
+    }
+}
+
 /// The env of `task` with the simulation settings of `cfg`.
 pub fn make(task: Task, cfg: &EnvConfig) -> Box<dyn Env> {
     match task {
         Task::Pendulum => Box::new(pendulum::Pendulum::with_max_steps(cfg.max_steps)),
         Task::PickAndLift => Box::new(ur3::Ur3Env::new(ur3::Ur3Task::PickAndLift, cfg.clone())),
         Task::PickAndDrag => Box::new(ur3::Ur3Env::new(ur3::Ur3Task::PickAndDrag, cfg.clone())),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use common::config::ActionSpace;
+
+    #[test]
+    fn the_spec_without_physics_is_the_built_envs() {
+        for task in [Task::PickAndLift, Task::PickAndDrag, Task::Pendulum] {
+            for action_space in [ActionSpace::JointVelocity, ActionSpace::Cartesian] {
+                for time_feature in [false, true] {
+                    let cfg = EnvConfig {
+                        action_space,
+                        time_feature,
+                        max_steps: 70,
+                        ..Default::default()
+                    };
+                    let built = make(task, &cfg);
+                    assert_eq!(&spec(task, &cfg), built.spec(), "{task:?} {cfg:?}");
+                }
+            }
+        }
     }
 }

@@ -35,6 +35,19 @@ impl Default for Pendulum {
     }
 }
 
+/// The sizes and term names of a Pendulum of `max_steps`-step episodes.
+pub fn spec(max_steps: u32) -> EnvSpec {
+    EnvSpec {
+        task: Task::Pendulum,
+        state_dim: 3,
+        z_dim: 2,
+        action_dim: 1,
+        term_names: TERMS,
+        max_steps,
+        timeout_terminal: false,
+    }
+}
+
 impl Pendulum {
     /// Episodes of Gym's 200 steps.
     pub fn new() -> Self {
@@ -44,15 +57,7 @@ impl Pendulum {
     /// Episodes of `max_steps` steps (`env.max_steps`), then a time-out.
     pub fn with_max_steps(max_steps: u32) -> Self {
         Self {
-            spec: EnvSpec {
-                task: Task::Pendulum,
-                state_dim: 3,
-                z_dim: 2,
-                action_dim: 1,
-                term_names: TERMS,
-                max_steps,
-                timeout_terminal: false,
-            },
+            spec: spec(max_steps),
             theta: 0.0,
             theta_dot: 0.0,
             t: 0,

@@ -974,24 +974,30 @@ pub struct Ur3Env {
     layout: Layout,
 }
 
+/// The sizes, action space and term names of `task` under `cfg`, without building its
+/// physics.
+pub fn spec(task: Ur3Task, cfg: &EnvConfig) -> EnvSpec {
+    let (z_dim, term_names) = match task {
+        Ur3Task::PickAndDrag => (7, DRAG_TERMS),
+        Ur3Task::PickAndLift => (5, LIFT_TERMS),
+    };
+    EnvSpec {
+        task: task.task(),
+        state_dim: state::paper_dim(task) + cfg.time_feature as usize,
+        z_dim,
+        action_dim: match cfg.action_space {
+            ActionSpace::JointVelocity => 7,
+            ActionSpace::Cartesian => cartesian::ACTION_DIM,
+        },
+        term_names,
+        max_steps: cfg.max_steps,
+        timeout_terminal: cfg.time_feature,
+    }
+}
+
 impl Ur3Env {
     pub fn new(task: Ur3Task, cfg: EnvConfig) -> Self {
-        let (z_dim, term_names) = match task {
-            Ur3Task::PickAndDrag => (7, DRAG_TERMS),
-            Ur3Task::PickAndLift => (5, LIFT_TERMS),
-        };
-        let spec = EnvSpec {
-            task: task.task(),
-            state_dim: state::paper_dim(task) + cfg.time_feature as usize,
-            z_dim,
-            action_dim: match cfg.action_space {
-                ActionSpace::JointVelocity => 7,
-                ActionSpace::Cartesian => cartesian::ACTION_DIM,
-            },
-            term_names,
-            max_steps: cfg.max_steps,
-            timeout_terminal: cfg.time_feature,
-        };
+        let spec = spec(task, &cfg);
         let layout = Layout::sample(task, &mut Rng::new(0));
         let scene = Scene::build(&cfg, &layout);
         Self {
