@@ -187,12 +187,14 @@ fn shared_x_end<'a>(panels: impl IntoIterator<Item = &'a [Curve]>) -> f64 {
 
 /// One panel of `curves` from 0 to `x_max`; without any point it says so (runs written
 /// before a column existed, or without evaluations).
+#[allow(clippy::too_many_arguments)]
 fn panel(
     area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
     title: &str,
     x_axis: XAxis,
     x_max: f64,
     curves: &[Curve],
+    colours: &[RGBAColor],
     marks: &[Mark],
 ) -> anyhow::Result<()> {
     let lo = curves
@@ -231,8 +233,7 @@ fn panel(
             ("sans-serif", 16).into_font().color(&BLACK.mix(0.6)),
         )))?;
     }
-    for (i, c) in curves.iter().enumerate() {
-        let color = Palette99::pick(i).to_rgba();
+    for (c, &color) in curves.iter().zip(colours) {
         if c.band.iter().any(|(lo, hi)| hi > lo) {
             let band: Vec<(f64, f64)> = (0..c.x.len())
                 .map(|k| (c.x[k], c.band[k].1))
@@ -262,6 +263,52 @@ fn panel(
     Ok(())
 }
 
+/// The paper's name for a group label's method (`ebe_ac_diayn(0.2)` -> `EBE-AC(0.2)+DIAYN`,
+/// the keys that tell groups apart kept after it) and the colour that method has in every
+/// figure of the project, if it is one of the paper's.
+fn paper_name(label: &str) -> (String, Option<RGBColor>) {
+    let (method, rest) = label.split_once(' ').unwrap_or((label, ""));
+    let (wz0, rest) = match rest.strip_prefix("w_z=0") {
+        Some(r) => (true, r.trim_start()),
+        None => (false, rest),
+    };
+    let (name, colour) = match method {
+        "sac" => ("SAC".to_string(), RGBColor(31, 119, 180)),
+        "sac_z" => ("SAC+z".into(), RGBColor(23, 190, 207)),
+        "diayn" => ("DIAYN".into(), RGBColor(44, 160, 44)),
+        "diayn_z" => ("DIAYN+z".into(), RGBColor(188, 189, 34)),
+        "ebe_ac(0.1)" => ("EBE-AC(0.1)".into(), RGBColor(214, 39, 40)),
+        "ebe_ac(0.2)" if wz0 => ("EBE-AC(0.2) w_z = 0".into(), RGBColor(127, 127, 127)),
+        "ebe_ac(0.2)" => ("EBE-AC(0.2)".into(), RGBColor(255, 127, 14)),
+        "ebe_ac(multiple)" => ("EBE-AC(multiple epsilon)".into(), RGBColor(227, 119, 194)),
+        "ebe_ac_diayn(0.2)" => ("EBE-AC(0.2)+DIAYN".into(), RGBColor(148, 103, 189)),
+        _ => return (label.to_string(), None),
+    };
+    let name = if wz0 && !name.contains("w_z") {
+        format!("{name} w_z = 0")
+    } else {
+        name
+    };
+    match rest {
+        "" => (name, Some(colour)),
+        keys => (format!("{name} {keys}"), None),
+    }
+}
+
+/// Each group's colour: its method's (`paper_name`) where that is one of the paper's and
+/// no other group has it, else one from the palette.
+fn colours(groups: &[Group]) -> Vec<RGBAColor> {
+    let fixed: Vec<Option<RGBColor>> = groups.iter().map(|g| paper_name(&g.label).1).collect();
+    fixed
+        .iter()
+        .enumerate()
+        .map(|(i, c)| match c {
+            Some(c) if fixed.iter().filter(|o| *o == &Some(*c)).count() == 1 => c.to_rgba(),
+            _ => Palette99::pick(i).to_rgba(),
+        })
+        .collect()
+}
+
 /// Height of the legend strip under the panels, for `n` curves.
 fn legend_height(n: usize) -> u32 {
     16 + 22 * n as u32
@@ -271,9 +318,9 @@ fn legend_height(n: usize) -> u32 {
 fn legend(
     area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
     labels: &[String],
+    colours: &[RGBAColor],
 ) -> anyhow::Result<()> {
-    for (i, label) in labels.iter().enumerate() {
-        let color = Palette99::pick(i).to_rgba();
+    for (i, (label, &color)) in labels.iter().zip(colours).enumerate() {
         let y = 8 + 22 * i as i32;
         area.draw(&PathElement::new(
             vec![(20, y + 8), (50, y + 8)],
@@ -305,14 +352,14 @@ fn labels(groups: &[Group], x: XAxis) -> Vec<String> {
             if short(lo) != short(hi) {
                 format!(
                     "{} (n={}; runs end at {}..{} {})",
-                    g.label,
+                    paper_name(&g.label).0,
                     ends.len(),
                     short(lo),
                     short(hi),
                     x.name()
                 )
             } else {
-                format!("{} (n={})", g.label, ends.len())
+                format!("{} (n={})", paper_name(&g.label).0, ends.len())
             }
         })
         .collect()
@@ -324,7 +371,7 @@ fn chart(
     width: u32,
     title: &str,
     x: XAxis,
-    labels: &[String],
+    (labels, colours): (&[String], &[RGBAColor]),
     panels: &[(&str, Vec<Curve>, &[Mark])],
 ) -> anyhow::Result<()> {
     let height = 500 + legend_height(labels.len());
@@ -335,9 +382,9 @@ fn chart(
     let parts = plots.split_evenly((1, panels.len()));
     let x_max = shared_x_end(panels.iter().map(|p| p.1.as_slice()));
     for ((name, curves, marks), area) in panels.iter().zip(parts.iter()) {
-        panel(area, name, x, x_max, curves, marks)?;
+        panel(area, name, x, x_max, curves, colours, marks)?;
     }
-    legend(&key, labels)?;
+    legend(&key, labels, colours)?;
     root.present()?;
     Ok(())
 }
@@ -370,6 +417,7 @@ pub fn runs(
     // Every panel has a curve for every group (empty if a run lacks the column), so the
     // colours and the legend agree.
     let names = labels(&groups, x);
+    let colours = colours(&groups);
     let drag = groups
         .iter()
         .flat_map(|g| &g.runs)
@@ -381,7 +429,7 @@ pub fn runs(
         1800,
         &format!("Success and return ({band})"),
         x,
-        &names,
+        (&names, &colours),
         &[
             (
                 "evaluation success (deterministic)",
@@ -406,7 +454,7 @@ pub fn runs(
         2200,
         &format!("Episode length and reward terms per episode ({band})"),
         x,
-        &names,
+        (&names, &colours),
         &[
             (
                 "episode length",
@@ -553,5 +601,22 @@ mod tests {
             60_000.0
         );
         assert_eq!(shared_x_end([&missing[..]]), 1.0, "no data at all");
+    }
+
+    #[test]
+    fn methods_have_the_papers_names_and_one_colour_each() {
+        assert_eq!(paper_name("ebe_ac_diayn(0.2)").0, "EBE-AC(0.2)+DIAYN");
+        assert_eq!(paper_name("ebe_ac(0.2) w_z=0").0, "EBE-AC(0.2) w_z = 0");
+        assert_eq!(paper_name("ebe_ac(multiple)").0, "EBE-AC(multiple epsilon)");
+        assert_eq!(paper_name("sac_z").0, "SAC+z");
+        // The same method keeps its colour from figure to figure; keys that tell groups
+        // apart are kept in the name (and take palette colours).
+        assert_eq!(paper_name("ebe_ac(0.1)").1, paper_name("ebe_ac(0.1)").1);
+        assert_ne!(paper_name("ebe_ac(0.1)").1, paper_name("sac").1);
+        let (name, colour) = paper_name("sac env.action_space=\"cartesian\"");
+        assert_eq!(
+            (name.as_str(), colour),
+            ("SAC env.action_space=\"cartesian\"", None)
+        );
     }
 }
