@@ -61,7 +61,8 @@ pub fn export(checkpoint: &Path, out: &Path) -> anyhow::Result<ExportReport> {
         .collect::<Result<Vec<_>, safetensors::SafeTensorError>>()?;
     let count = views.len();
     let file = safetensors::tensor::serialize(views, &Some(meta))?;
-    write_whole(out, &file).map_err(|e| BadInput(format!("--out {}: {e}", out.display())))?;
+    common::files::write_whole(out, &file)
+        .map_err(|e| BadInput(format!("--out {}: {e}", out.display())))?;
     Ok(ExportReport {
         out: out.to_path_buf(),
         policies: names.iter().map(|s| s.to_string()).collect(),
@@ -107,33 +108,6 @@ fn is_export(path: &Path) -> bool {
             .and_then(|m| m.get("format").cloned())
             .is_some_and(|f| f.starts_with("ebe-ac policies"))
     })
-}
-
-/// Writes `bytes` to `path` whole or not at all: into a new file of a name nobody else
-/// has (created exclusively beside `path`), then renamed over `path`.
-fn write_whole(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    use std::io::Write;
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .map_or_else(Default::default, |n| n.to_string_lossy().into_owned());
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.subsec_nanos());
-    let tmp = dir.join(format!(".{name}.{}.{nanos}.export-tmp", std::process::id()));
-    let result = std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&tmp)
-        .and_then(|mut f| f.write_all(bytes).and_then(|()| f.sync_all()))
-        .and_then(|()| std::fs::rename(&tmp, path));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
 }
 
 /// The run-wide metadata: method, task, sizes, and how the network computes.

@@ -49,17 +49,22 @@ pub fn latest(run_dir: &Path) -> Result<PathBuf, BadInput> {
     }
 }
 
+/// Removes the checkpoint after `episodes` of the run in `run_dir` unless it became
+/// `latest`: one whose writing failed (a full disk) is not a checkpoint, and nothing of it
+/// stays; `latest` still names the last good one.
+pub fn discard_unfinished(run_dir: &Path, episodes: u64) {
+    let dir = dir(run_dir, episodes);
+    if latest(run_dir).ok().as_deref() != Some(dir.as_path()) {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
 /// Makes the checkpoint after `episodes` the latest (atomically) and deletes all but the
 /// newest `keep` checkpoints.
 pub fn commit(run_dir: &Path, episodes: u64, keep: usize) -> std::io::Result<()> {
     let root = run_dir.join("checkpoints");
     let name = format!("{episodes:010}");
-    let tmp = root.join("latest.tmp");
-    std::fs::write(&tmp, &name)
-        .and_then(|()| std::fs::rename(&tmp, root.join("latest")))
-        .inspect_err(|_| {
-            let _ = std::fs::remove_file(&tmp);
-        })?;
+    crate::files::write_whole(&root.join("latest"), name.as_bytes())?;
     let mut all: Vec<String> = std::fs::read_dir(&root)?
         .filter_map(|e| e.ok())
         .filter(|e| e.path().is_dir())
@@ -97,9 +102,7 @@ pub fn write_sums(list: &Path, files: &[&str]) -> std::io::Result<()> {
     for name in files {
         text += &format!("{}  {name}\n", sha256(&dir.join(name))?);
     }
-    let tmp = list.with_extension("tmp");
-    std::fs::write(&tmp, text)?;
-    std::fs::rename(&tmp, list)
+    crate::files::write_whole(list, text.as_bytes())
 }
 
 /// Whether a checkpoint without its checksum list is used anyway (with a warning).

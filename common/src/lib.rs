@@ -9,6 +9,7 @@ pub mod cli;
 pub mod config;
 pub mod counters;
 pub mod cut;
+pub mod files;
 pub mod ipc;
 pub mod policy;
 pub mod rng;

@@ -279,9 +279,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             json,
         } => {
             let cfg = config.load()?;
+            // The runtime writes the learner's counters however the run ends.
             let (report, counters) = crate::runtime::run(&cfg, resume)?;
-            let counters_json = serde_json::to_string(&counters)?;
-            cfg.write_counters("learner", &counters_json)?;
             tracing::info!(
                 episodes = counters.episodes,
                 learner_steps = counters.learner_steps,

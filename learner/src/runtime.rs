@@ -15,7 +15,6 @@ use crate::checkpoint::Counters;
 use crate::run_dir::create_run_dir;
 use crate::trainer::{LatestCheckpoint, TrainReport, Trainer};
 use actor::acting::EpisodeSummary;
-use common::checkpoints;
 use common::cli::BadInput;
 use common::config::Mode;
 use common::cut::Cut;
@@ -194,24 +193,19 @@ pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCo
     });
     // Whatever happened, tell every process the run is over.
     ports.shutdown();
-    if result.is_err() {
-        // The counters as they stood, for the launcher's summary (best effort: the error
-        // may be the full disk itself).
-        c.settle(trainer.counters(), start.elapsed().as_secs_f64());
-        if let Ok(json) = serde_json::to_string(&c) {
-            let _ = cfg.write_counters("learner", &json);
-        }
-    }
-    result?;
-
     let t = trainer.counters();
     let stopped_early = !trainer.done();
-    let report = trainer.finish()?;
+    let outcome = result.and_then(|()| trainer.finish());
+    // The final counters, however the run ended, for the launcher's summary (after an
+    // error only as far as they can be written: the error may be the full disk itself).
     c.settle(t, start.elapsed().as_secs_f64());
+    let written = serde_json::to_string(&c)
+        .map_err(anyhow::Error::from)
+        .and_then(|json| Ok(cfg.write_counters("learner", &json)?));
+    let report = outcome?;
+    written?;
     if stopped_early {
         // Interrupted (SIGINT/SIGTERM to this process or its launcher): saved, not done.
-        let counters_json = serde_json::to_string(&c)?;
-        cfg.write_counters("learner", &counters_json)?;
         return Err(common::cli::Interrupted(format!(
             "learner: stopped at {} of {} env steps: the run is saved; go on with --resume",
             t.env_steps, cfg.train.total_env_steps
@@ -382,20 +376,8 @@ impl Ports {
         c: &mut LearnerCounters,
         start: Instant,
     ) -> anyhow::Result<()> {
-        let dir = trainer.checkpoint_dir();
         self.try_save_full(trainer, accounted, c, start)
-            .inspect_err(|_| {
-                // A checkpoint that did not become `latest` is not one: nothing of it is
-                // left (`checkpoints/latest` still names the last good one).
-                let run_dir = dir
-                    .parent()
-                    .and_then(Path::parent)
-                    .unwrap_or(Path::new("."));
-                let latest = checkpoints::latest(run_dir).ok();
-                if latest.as_deref() != Some(dir.as_path()) {
-                    let _ = std::fs::remove_dir_all(&dir);
-                }
-            })
+            .inspect_err(|_| trainer.discard_unfinished_checkpoint())
     }
 
     fn try_save_full(
@@ -590,8 +572,11 @@ impl Silence {
 
     /// The actors silent for longer than [`SILENCE_WARNING`], at most once per that time.
     fn newly_silent(&mut self) -> Option<String> {
+        if self.warned.elapsed() < SILENCE_WARNING {
+            return None;
+        }
         let silent = self.silent(SILENCE_WARNING);
-        if silent.is_empty() || self.warned.elapsed() < SILENCE_WARNING {
+        if silent.is_empty() {
             return None;
         }
         self.warned = Instant::now();

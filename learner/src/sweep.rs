@@ -199,11 +199,15 @@ fn start(job: &Job) -> anyhow::Result<Child> {
     cmd.spawn().context("starting learner train-local")
 }
 
+/// A run's `report.json` (`None` without a readable one).
+fn report_json(dir: &Path) -> Option<serde_json::Value> {
+    let text = std::fs::read_to_string(dir.join("report.json")).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
 /// The env steps a run's report says it has (0 without a report).
 fn env_steps_done(dir: &Path) -> u64 {
-    std::fs::read_to_string(dir.join("report.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+    report_json(dir)
         .and_then(|v| v["env_steps"].as_u64())
         .unwrap_or(0)
 }
@@ -374,9 +378,7 @@ fn held_out_eval(job: &Job, episodes: u32) -> anyhow::Result<crate::evaluation::
 
 /// The run's whole wall time (across resumes) from its report.
 fn wall_seconds(dir: &Path) -> f64 {
-    std::fs::read_to_string(dir.join("report.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+    report_json(dir)
         .and_then(|v| {
             v["run_wall_seconds"]
                 .as_f64()
@@ -388,11 +390,8 @@ fn wall_seconds(dir: &Path) -> f64 {
 /// The CPUs a run ran on, from its report's segments ("" for a report from before they
 /// were recorded), e.g. "AMD EPYC 9R45" or "AMD EPYC 9R14 + Intel Xeon 8488C".
 fn cpus(dir: &Path) -> String {
-    let report = std::fs::read_to_string(dir.join("report.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
     let mut models: Vec<String> = Vec::new();
-    for segment in report
+    for segment in report_json(dir)
         .iter()
         .flat_map(|r| r["segments"].as_array().into_iter().flatten())
     {

@@ -73,10 +73,13 @@ pub fn train_local(cfg: &Config, run_dir: &Path, resume: bool) -> anyhow::Result
         let mut held = trained;
         held.episodes[0] += pending.is_some() as u32;
         let dir = trainer.checkpoint_dir();
-        std::fs::create_dir_all(&dir)?;
-        replay::snapshot::write(&dir.join("replay.bin"), replay, rng, &held)?;
-        trainer.save_checkpoint(&trained, Pending::value(pending)?)?;
-        Ok(())
+        let saved = (|| -> anyhow::Result<()> {
+            std::fs::create_dir_all(&dir)?;
+            replay::snapshot::write(&dir.join("replay.bin"), replay, rng, &held)?;
+            trainer.save_checkpoint(&trained, Pending::value(pending)?)?;
+            Ok(())
+        })();
+        saved.inspect_err(|_| trainer.discard_unfinished_checkpoint())
     };
     let interrupt = common::signals::termination_flag()?;
     let interrupted = || interrupt.load(std::sync::atomic::Ordering::Relaxed);

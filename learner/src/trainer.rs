@@ -403,6 +403,12 @@ impl Trainer {
         self.counters.episodes > self.last_checkpoint
     }
 
+    /// Removes the checkpoint of now if writing it failed before it became `latest`
+    /// ([`checkpoints::discard_unfinished`]).
+    pub fn discard_unfinished_checkpoint(&self) {
+        checkpoints::discard_unfinished(&self.run_dir, self.counters.episodes);
+    }
+
     /// The directory of a full checkpoint taken now; replay's `replay.bin` goes there
     /// before [`Self::save_checkpoint`].
     pub fn checkpoint_dir(&self) -> PathBuf {
@@ -450,9 +456,10 @@ impl Trainer {
             wall_s: self.wall_before + self.start.elapsed().as_secs_f64(),
             segments: self.segments(),
         };
-        let tmp = dir.join("resume.json.tmp");
-        std::fs::write(&tmp, serde_json::to_string_pretty(&state)?)?;
-        std::fs::rename(&tmp, dir.join("resume.json"))?;
+        common::files::write_whole(
+            &dir.join("resume.json"),
+            serde_json::to_string_pretty(&state)?.as_bytes(),
+        )?;
         checkpoints::write_sums(
             &dir.join(checkpoints::SUMS),
             &["learner.safetensors", "replay.bin", "resume.json"],
@@ -739,13 +746,9 @@ impl Trainer {
             started_episodes: self.started.episodes,
             started_learner_steps: self.started.learner_steps,
         };
-        let tmp = self.run_dir.join("progress.json.tmp");
-        std::fs::write(&tmp, serde_json::to_string(&p)?)
-            .and_then(|()| std::fs::rename(&tmp, self.run_dir.join("progress.json")))
-            .inspect_err(|_| {
-                let _ = std::fs::remove_file(&tmp);
-            })
-            .with_context(|| format!("{}: writing the progress", tmp.display()))?;
+        let path = self.run_dir.join("progress.json");
+        common::files::write_whole(&path, serde_json::to_string(&p)?.as_bytes())
+            .with_context(|| format!("{}: writing the progress", path.display()))?;
         self.last_progress = Instant::now();
         Ok(())
     }
