@@ -9,21 +9,26 @@
 # then docs/results/exploration/runs.csv (a row per finished run) and runs.md (regime x
 # method: held-out success, mean +- std and per seed) from
 # docs/results/exploration/dial_table.py. With --figures-only no run starts.
-# Usage: deploy/exploration.sh [--regime NAME|all] [--jobs N] [--figures-only]
+# Seeds run one after the other (the four methods of seed 4 first), so that a dial cut off
+# mid-way has whole method comparisons. --learner runs a copy of the binary, so that
+# rebuilding target/ meanwhile does not touch the running jobs.
+# Usage: deploy/exploration.sh [--regime NAME|all] [--jobs N] [--learner PATH] [--figures-only]
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-regimes=(cartesian-no-expert cartesian-expert-0.1 joint-velocity-expert)
+regimes=(cartesian-no-expert cartesian-expert-0.05 joint-velocity-expert)
 methods=(sac sac_z ebe_ac ebe_ac_diayn)
 regime=all
 jobs=2
 train=1
+learner=""
 value() { [[ -n $3 ]] || { echo "exploration.sh: $1 needs $2" >&2; exit 2; }; }
 while [ $# -gt 0 ]; do
   case $1 in
     --regime) value "$1" "a regime or all" "${2:-}"; regime=$2; shift 2 ;;
     --jobs) value "$1" "a number" "${2:-}"; jobs=$2; shift 2 ;;
+    --learner) value "$1" "a path to a learner binary" "${2:-}"; learner=$2; shift 2 ;;
     --figures-only) train=0; shift ;;
-    *) echo "exploration.sh: unknown argument $1 (expected --regime R, --jobs N or --figures-only)" >&2; exit 2 ;;
+    *) echo "exploration.sh: unknown argument $1 (expected --regime R, --jobs N, --learner PATH or --figures-only)" >&2; exit 2 ;;
   esac
 done
 if [ "$regime" != all ]; then
@@ -34,7 +39,8 @@ fi
 
 "$root/deploy/bootstrap.sh" >&2
 cd "$root"
-learner=$root/target/release/learner
+learner=${learner:-$root/target/release/learner}
+[ -x "$learner" ] || { echo "exploration.sh: --learner: $learner is not an executable file" >&2; exit 2; }
 committed=docs/results/exploration/runs
 
 # A finished run's small files into the repository (once).
@@ -60,11 +66,11 @@ for r in "${regimes[@]}"; do
   done
   args=()
   for m in "${methods[@]}"; do args+=(--config "configs/exploration/$r/pick-and-lift-$m.toml"); done
-  sweep=("$learner" sweep "${args[@]}" --seeds 4,5,6 --out "$out" --set train.total_env_steps=1000000)
+  sweep=("$learner" sweep "${args[@]}" --out "$out" --set train.total_env_steps=1000000)
   if [ "$train" = 1 ]; then
-    "${sweep[@]}" --jobs "$jobs"
+    for seed in 4 5 6; do "${sweep[@]}" --seeds "$seed" --jobs "$jobs"; done
   fi
-  "${sweep[@]}" --report-only >/dev/null || echo "[exploration] $out: no results table (above: why)" >&2
+  "${sweep[@]}" --seeds 4,5,6 --report-only >/dev/null || echo "[exploration] $out: no results table (above: why)" >&2
   if [ -f "$out/results.csv" ]; then
     # The sweep's table lists the finished runs: config label first, seed fourth.
     while IFS=, read -r label _ _ seed _; do

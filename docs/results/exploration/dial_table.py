@@ -21,7 +21,7 @@ import sys
 
 NAMES = {"sac": "SAC", "sac_z": "SAC+z", "ebe_ac(0.1)": "EBE-AC(0.1)", "ebe_ac_diayn(0.2)": "EBE-AC(0.2)+DIAYN",
          "diayn": "DIAYN"}
-REGIMES = ["cartesian-no-expert", "cartesian-expert-0.1", "joint-velocity-expert"]
+REGIMES = ["cartesian-no-expert", "cartesian-expert-0.05", "joint-velocity-expert"]
 
 
 def rows(path):
