@@ -2,7 +2,7 @@
 # The paper-claims matrix (docs/claims.md): 13 method x task cells, seeds 1, 2, 3, in the
 # learnable profile with its levers (configs/learnable/<task>/, 1e6 env steps as the
 # paper) and without them (configs/learnable/without-levers/, 500k env steps), through
-# `learner sweep` (two jobs at a time; finished runs are skipped and stopped ones resume,
+# `lab sweep` (two jobs at a time; finished runs are skipped and stopped ones resume,
 # so calling it again goes on); then the figures like the paper's and the table of runs:
 #   docs/results/claims/<variant>/fig2  Lift: SAC, DIAYN, EBE-AC(0.1), EBE-AC(0.2)+DIAYN
 #                                       (curves.png: Fig. 2; terms.png: Fig. 7)
@@ -57,7 +57,7 @@ esac
 
 "$root/deploy/bootstrap.sh" >&2
 cd "$root"
-learner=$root/target/release/learner
+lab=$root/target/release/lab
 lift=(sac sac_z diayn diayn_z ebe_ac ebe_ac_eps02 ebe_ac_diayn ebe_ac_wz0 ebe_ac_multi_eps)
 drag=(sac diayn ebe_ac ebe_ac_diayn)
 
@@ -94,7 +94,7 @@ for v in "${variants[@]}"; do
   args=()
   for m in "${lift[@]}"; do args+=(--config "$(config "$v" pick-and-lift "$m")"); done
   for m in "${drag[@]}"; do args+=(--config "$(config "$v" pick-and-drag "$m")"); done
-  sweep=("$learner" sweep "${args[@]}" --seeds 1,2,3 --out "$(runs_dir "$v")"
+  sweep=("$lab" sweep "${args[@]}" --seeds 1,2,3 --out "$(runs_dir "$v")"
     --set "train.total_env_steps=$(steps "$v")")
   if [ "$train" = 1 ]; then
     "${dispatch[@]}" "${sweep[@]}" --jobs "$jobs"
@@ -119,8 +119,8 @@ figure() { # variant name task methods...
   done
   [ ${#dirs[@]} -gt 0 ] || return 0
   local out=docs/results/claims/$v/$name
-  "$learner" plot "${dirs[@]}" --out "$out" >/dev/null
-  "$learner" plot "${dirs[@]}" --x episodes --out "$out-episodes" >/dev/null
+  "$lab" plot "${dirs[@]}" --out "$out" >/dev/null
+  "$lab" plot "${dirs[@]}" --x episodes --out "$out-episodes" >/dev/null
   echo "[claims] $out: ${#dirs[@]} runs" >&2
 }
 mkdir -p docs/results/claims

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The difficulty dial (docs/exploration.md): each regime of configs/exploration/<regime>/
 # with SAC, SAC+z, EBE-AC(0.1) and EBE-AC(0.2)+DIAYN on Pick-and-Lift, seeds 4, 5, 6 (no
-# setting was chosen on them), the paper's 1e6 env steps, through `learner sweep` into
+# setting was chosen on them), the paper's 1e6 env steps, through `lab sweep` into
 # runs/exploration/<regime>/ (finished runs skipped, stopped ones resumed, so calling it
 # again goes on). Each finished run's small files (config, report, eval.csv, held-out
 # evaluation, gzipped episodes/updates CSVs) are packed into
@@ -10,9 +10,9 @@
 # method: held-out success, mean +- std and per seed) from
 # docs/results/exploration/dial_table.py. With --figures-only no run starts.
 # Seeds run one after the other (the four methods of seed 4 first), so that a dial cut off
-# mid-way has whole method comparisons. --learner runs a copy of the binary, so that
-# rebuilding target/ meanwhile does not touch the running jobs.
-# Usage: deploy/exploration.sh [--regime NAME|all] [--jobs N] [--learner PATH] [--figures-only]
+# mid-way has whole method comparisons. --bin runs copies of the binaries (a directory
+# with `lab` and `learner`), so that rebuilding target/ meanwhile does not touch the jobs.
+# Usage: deploy/exploration.sh [--regime NAME|all] [--jobs N] [--bin DIR] [--figures-only]
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 regimes=(cartesian-no-expert cartesian-expert-0.05 joint-velocity-expert)
@@ -20,15 +20,15 @@ methods=(sac sac_z ebe_ac ebe_ac_diayn)
 regime=all
 jobs=2
 train=1
-learner=""
+bin=""
 value() { [[ -n $3 ]] || { echo "exploration.sh: $1 needs $2" >&2; exit 2; }; }
 while [ $# -gt 0 ]; do
   case $1 in
     --regime) value "$1" "a regime or all" "${2:-}"; regime=$2; shift 2 ;;
     --jobs) value "$1" "a number" "${2:-}"; jobs=$2; shift 2 ;;
-    --learner) value "$1" "a path to a learner binary" "${2:-}"; learner=$2; shift 2 ;;
+    --bin) value "$1" "a directory with the lab and learner binaries" "${2:-}"; bin=$2; shift 2 ;;
     --figures-only) train=0; shift ;;
-    *) echo "exploration.sh: unknown argument $1 (expected --regime R, --jobs N, --learner PATH or --figures-only)" >&2; exit 2 ;;
+    *) echo "exploration.sh: unknown argument $1 (expected --regime R, --jobs N, --bin DIR or --figures-only)" >&2; exit 2 ;;
   esac
 done
 if [ "$regime" != all ]; then
@@ -39,8 +39,8 @@ fi
 
 "$root/deploy/bootstrap.sh" >&2
 cd "$root"
-learner=${learner:-$root/target/release/learner}
-[ -x "$learner" ] || { echo "exploration.sh: --learner: $learner is not an executable file" >&2; exit 2; }
+bin=${bin:-$root/target/release}
+[ -x "$bin/lab" ] && [ -x "$bin/learner" ] || { echo "exploration.sh: --bin: expected a directory with the lab and learner binaries, got $bin" >&2; exit 2; }
 committed=docs/results/exploration/runs
 
 # A finished run's small files into the repository (once).
@@ -66,7 +66,7 @@ for r in "${regimes[@]}"; do
   done
   args=()
   for m in "${methods[@]}"; do args+=(--config "configs/exploration/$r/pick-and-lift-$m.toml"); done
-  sweep=("$learner" sweep "${args[@]}" --out "$out" --set train.total_env_steps=1000000)
+  sweep=("$bin/lab" sweep "${args[@]}" --out "$out" --set train.total_env_steps=1000000)
   if [ "$train" = 1 ]; then
     for seed in 4 5 6; do "${sweep[@]}" --seeds "$seed" --jobs "$jobs"; done
   fi

@@ -5,7 +5,7 @@ use crate::env::Env;
 use crate::{bench, expert, render};
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use common::cli::{BadInput, ConfigArgs};
+use common::cli::{BadInput, ConfigArgs, LaunchArgs};
 use common::{Config, Task};
 use std::io::Write;
 use std::path::PathBuf;
@@ -56,6 +56,8 @@ pub enum Command {
     Run {
         #[command(flatten)]
         config: ConfigArgs,
+        #[command(flatten)]
+        launch: LaunchArgs,
         /// This actor's index (0-based; its seeds derive from it).
         #[arg(long, default_value_t = 0)]
         actor: u32,
@@ -201,6 +203,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Run {
             config,
+            launch,
             actor,
             generation,
         } => {
@@ -212,7 +215,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 ))
                 .into());
             }
-            let c = crate::process::run(&cfg, actor, generation)?;
+            let c = crate::process::run(&cfg, &launch.launch, actor, generation)?;
             let json = serde_json::to_string(&c)?;
             cfg.write_counters(&crate::process::counters_name(actor, generation), &json)?;
             tracing::info!(

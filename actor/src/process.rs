@@ -129,10 +129,19 @@ pub fn counters_name(actor: u32, generation: u8) -> String {
     }
 }
 
-/// Runs actor `actor` of the run of `cfg` until the learner's shutdown.
-pub fn run(cfg: &Config, actor: u32, generation: u8) -> anyhow::Result<ActorCounters> {
+/// Runs actor `actor` of the run of `cfg`, in launch `launch`, until the learner's shutdown.
+pub fn run(
+    cfg: &Config,
+    launch: &str,
+    actor: u32,
+    generation: u8,
+) -> anyhow::Result<ActorCounters> {
     ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
-    let bus = Bus::open(&cfg.runtime.run_id, &format!("actor-{actor}-g{generation}"))?;
+    let bus = Bus::open(
+        &cfg.runtime.run_id,
+        launch,
+        &format!("actor-{actor}-g{generation}"),
+    )?;
     let transitions = bus.transitions_publisher()?;
     let episodes = bus.episodes_publisher()?;
     let weights = bus.weights_subscriber()?;

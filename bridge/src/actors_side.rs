@@ -36,7 +36,11 @@ pub fn run(cfg: &Config, o: &Options) -> anyhow::Result<ActorsCounters> {
         o.side.name()
     );
     ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
-    let bus = Bus::open(&cfg.runtime.run_id, &format!("bridge-{}", o.host))?;
+    let bus = Bus::open(
+        &cfg.runtime.run_id,
+        &o.launch,
+        &format!("bridge-{}", o.host),
+    )?;
     let transitions = bus.transitions_subscriber()?;
     let episodes = bus.episodes_subscriber()?;
     let control = bus.control_publisher()?;

@@ -48,7 +48,7 @@ pub struct Received {
 /// (checking each publisher's steps run 0, 1, 2, ...) within `within`.
 pub fn receive(cfg: &common::Config, count: u64, within: Duration) -> anyhow::Result<Received> {
     ipc::setup(Path::new(&cfg.runtime.iceoryx2_config))?;
-    let bus = Bus::open(&cfg.runtime.run_id, "bench-receive")?;
+    let bus = Bus::open(&cfg.runtime.run_id, "", "bench-receive")?;
     let sub = bus.transitions_subscriber()?;
     let listener = bus.listener(Role::Replay)?;
     let mut next = [0u32; common::cut::MAX_ACTORS];

@@ -72,7 +72,11 @@ pub fn run(cfg: &Config, o: &Options) -> anyhow::Result<LearnerCounters> {
         o.side.name()
     );
     ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
-    let bus = Bus::open(&cfg.runtime.run_id, &format!("bridge-{}", o.host))?;
+    let bus = Bus::open(
+        &cfg.runtime.run_id,
+        &o.launch,
+        &format!("bridge-{}", o.host),
+    )?;
     let transitions = bus.transitions_publisher()?;
     let episodes = bus.episodes_publisher()?;
     let weights = bus.weights_subscriber()?;

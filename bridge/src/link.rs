@@ -37,6 +37,8 @@ pub struct Options {
     pub connect: Vec<String>,
     /// Seconds without a heartbeat after which the peer counts as gone.
     pub silence: f64,
+    /// The launch this bridge belongs to (its host's launcher).
+    pub launch: String,
 }
 
 /// How often a bridge says it is there.

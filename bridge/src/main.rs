@@ -1,6 +1,6 @@
 use bridge::{Options, Side};
 use clap::{Parser, Subcommand};
-use common::cli::{BadInput, ConfigArgs};
+use common::cli::{BadInput, ConfigArgs, LaunchArgs};
 use std::str::FromStr;
 
 #[derive(Debug, Parser)]
@@ -19,6 +19,8 @@ enum Command {
     Run {
         #[command(flatten)]
         config: ConfigArgs,
+        #[command(flatten)]
+        launch: LaunchArgs,
         /// `actors`: this host runs actors only; `learner`: it runs replay and the learner.
         #[arg(long, value_enum)]
         side: Side,
@@ -62,6 +64,7 @@ fn options(
     listen: Vec<String>,
     connect: Vec<String>,
     silence: f64,
+    launch: String,
 ) -> anyhow::Result<Options> {
     if common::config::check_run_id(&host).is_err() {
         return Err(BadInput(format!(
@@ -92,6 +95,7 @@ fn options(
         listen,
         connect,
         silence,
+        launch,
     })
 }
 
@@ -99,13 +103,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Run {
             config,
+            launch,
             side,
             host,
             listen,
             connect,
             silence,
         } => {
-            let o = options(side, host, listen, connect, silence)?;
+            let o = options(side, host, listen, connect, silence, launch.launch)?;
             let cfg = config.load()?;
             let counters = match side {
                 Side::Actors => serde_json::to_string(&bridge::actors_side::run(&cfg, &o)?)?,

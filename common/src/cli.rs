@@ -22,6 +22,17 @@ impl ConfigArgs {
     }
 }
 
+/// What a launcher (`lab launch`) hands each process it starts for a run, flattened into
+/// the `run` subcommand of every process: a typed flag, visible in `ps`, not an environment
+/// variable.
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct LaunchArgs {
+    /// The launch this process belongs to: part of every service name, so a process
+    /// started for the same run by anyone else (another launch, by hand) never joins it.
+    #[arg(long, value_name = "ID", default_value = "")]
+    pub launch: String,
+}
+
 /// An error caused by what the user gave us (as opposed to a failure of the program).
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]

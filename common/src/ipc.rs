@@ -1,7 +1,8 @@
 //! The iceoryx2 services of a run and their message types. Every process opens every
 //! service through [`Bus`], so all of them use the same builder values (iceoryx2 requires
-//! it), and every service name starts with `ebe/<run id>/` (and the launch, [`LAUNCH_ENV`]),
-//! so two runs, or two launches of one run, never meet.
+//! it), and every service name starts with `ebe/<run id>/` (and the launch that started
+//! the process, [`crate::cli::LaunchArgs`]), so two runs, or two launches of one run, never
+//! meet.
 //!
 //! | service | pattern | payload | who |
 //! |---|---|---|---|
@@ -185,19 +186,14 @@ macro_rules! ipc {
     };
 }
 
-/// The environment variable naming the launch a process belongs to: `deploy/local.sh` sets
-/// a fresh one for each launch, and it is part of every service name, so a process started
-/// for the same run id by another launch (or by hand) never joins this one.
-pub const LAUNCH_ENV: &str = "EBE_LAUNCH";
-
-/// The longest launch identity ([`LAUNCH_ENV`]).
+/// The longest launch identity ([`crate::cli::LaunchArgs::launch`]).
 const MAX_LAUNCH: usize = 16;
 
 /// The node of one process plus the run's service names.
 pub struct Bus {
     pub node: Node<Service>,
     run_id: String,
-    /// This process's launch ([`LAUNCH_ENV`]; empty: processes started without one).
+    /// This process's launch (empty: a process started without one).
     launch: String,
     /// Set by SIGINT / SIGTERM (our own handler: iceoryx2's reported a termination
     /// request on the first check of a fresh process).
@@ -224,13 +220,12 @@ pub fn setup(config_file: &std::path::Path) -> Result<(), IpcError> {
 }
 
 impl Bus {
-    /// A node for one process of run `run_id` in the launch [`LAUNCH_ENV`] names (call
-    /// [`setup`] first).
-    pub fn open(run_id: &str, process: &str) -> Result<Self, IpcError> {
-        let launch = std::env::var(LAUNCH_ENV).unwrap_or_default();
+    /// A node for one process of run `run_id` in launch `launch` (its launcher's identity,
+    /// empty for none; call [`setup`] first).
+    pub fn open(run_id: &str, launch: &str, process: &str) -> Result<Self, IpcError> {
         if launch.len() > MAX_LAUNCH || !launch.chars().all(|c| c.is_ascii_alphanumeric()) {
             return Err(IpcError {
-                what: format!("launch identity {LAUNCH_ENV}={launch:?}"),
+                what: format!("--launch {launch:?}"),
                 detail: format!("expected at most {MAX_LAUNCH} letters or digits"),
             });
         }
@@ -246,7 +241,7 @@ impl Bus {
         Ok(Self {
             node,
             run_id: run_id.to_string(),
-            launch,
+            launch: launch.to_string(),
             terminate,
         })
     }

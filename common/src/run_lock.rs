@@ -3,20 +3,49 @@
 //! dies, so a `kill -9` never leaves a stale lock behind.
 //!
 //! A launcher that starts several processes for one run takes the lock itself and passes
-//! the descriptor down (`EBE_RUN_LOCK_FD`); a process that inherits it owns the run too.
+//! the descriptor down ([`share`], `--run-lock-fd`); a process that inherits it owns the
+//! run too ([`inherit`]).
 
 use crate::cli::BadInput;
+use anyhow::Context;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::os::fd::AsRawFd;
 use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicI32, Ordering};
 use std::sync::Mutex;
 
 /// The lock file inside a run directory.
 pub const LOCK_FILE: &str = ".lock";
-/// The environment variable that names a lock descriptor inherited from a launcher.
-pub const INHERITED_FD: &str = "EBE_RUN_LOCK_FD";
+
+/// A lock descriptor inherited from a launcher (-1: none).
+static INHERITED: AtomicI32 = AtomicI32::new(-1);
+
+/// Records that this process inherited descriptor `fd` of a run's lock from its launcher.
+pub fn inherit(fd: i32) {
+    INHERITED.store(fd, Ordering::Relaxed);
+}
+
+/// The descriptor of the lock this process holds on the run in `dir` (after [`lock`]),
+/// made inheritable by the processes it starts: they pass it to [`inherit`].
+pub fn share(dir: &Path) -> anyhow::Result<i32> {
+    let path = dir.join(LOCK_FILE);
+    let held = HELD.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(Some(file)) = held.get(&path) else {
+        anyhow::bail!(
+            "{}: this process holds no lock on it to share",
+            dir.display()
+        );
+    };
+    let fd = file.as_raw_fd();
+    // SAFETY: fcntl(2) on a descriptor this process holds open: clears FD_CLOEXEC only.
+    if unsafe { libc::fcntl(fd, libc::F_SETFD, 0) } != 0 {
+        return Err(std::io::Error::last_os_error())
+            .with_context(|| format!("sharing the lock of {}", dir.display()));
+    }
+    Ok(fd)
+}
 
 /// The locks this process holds, kept open until it exits.
 static HELD: Mutex<BTreeMap<PathBuf, Option<File>>> = Mutex::new(BTreeMap::new());
@@ -69,12 +98,10 @@ pub fn lock(dir: &Path) -> anyhow::Result<()> {
 
 /// Whether a launcher handed this process a descriptor locking the same file.
 fn inherited(file: &File) -> bool {
-    let Some(fd) = std::env::var(INHERITED_FD)
-        .ok()
-        .and_then(|v| v.parse::<i32>().ok())
-    else {
+    let fd = INHERITED.load(Ordering::Relaxed);
+    if fd < 0 {
         return false;
-    };
+    }
     let Ok(ours) = file.metadata() else {
         return false;
     };

@@ -3,7 +3,7 @@
 use crate::{evaluation, run_dir, train_local};
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use common::cli::ConfigArgs;
+use common::cli::{ConfigArgs, LaunchArgs};
 use std::path::PathBuf;
 
 #[derive(Debug, Parser)]
@@ -34,37 +34,16 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Train configs x seeds as `train-local` jobs, up to --jobs at a time; skip finished
-    /// runs, resume stopped ones; then evaluate each run on held-out episodes and write
-    /// results.md, results.csv and the charts into --out. Running it again goes on.
-    Sweep {
-        /// A config file (repeat for several); each run is <out>/<dir>-<name>-s<seed>.
-        #[arg(long = "config", value_name = "FILE", required = true)]
-        configs: Vec<PathBuf>,
-        /// Seeds, comma-separated.
-        #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
-        seeds: Vec<u64>,
-        /// Runs at a time (default: the number of cores).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Where the runs, the results table and the charts go.
-        #[arg(long, default_value = "runs/sweep")]
-        out: PathBuf,
-        /// Override one value in every config (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// Held-out evaluation episodes per run for the results table.
-        #[arg(long, default_value_t = 50)]
-        eval_episodes: u32,
-        /// Start no run: the results table and charts of the runs finished so far (the
-        /// table names those still to run).
-        #[arg(long)]
-        report_only: bool,
-    },
     /// Run the learner process of a distributed run (writes runs/<runtime.run_id>/).
     Run {
         #[command(flatten)]
         config: ConfigArgs,
+        #[command(flatten)]
+        launch: LaunchArgs,
+        /// The run's lock (`<run dir>/.lock`), held by the launcher and inherited as this
+        /// open descriptor: the learner owns the run together with its launcher.
+        #[arg(long, value_name = "FD")]
+        run_lock_fd: Option<i32>,
         /// Go on from the run's latest checkpoint.
         #[arg(long)]
         resume: bool,
@@ -87,7 +66,7 @@ pub enum Command {
     ResumeCheck {
         /// runs/<run-id>
         run_dir: PathBuf,
-        /// Overrides for the resumed run, as its launcher passes them.
+        /// Overrides for the resumed run, as a launcher passes them.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
@@ -141,38 +120,6 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Charts of runs (like the paper's Figures 2, 6, 7): evaluation and training success,
-    /// return, episode length, reaching / grasping / moving rewards, closest approach;
-    /// one curve per config (all but the seed), mean +- std over its runs.
-    Plot {
-        /// Run directories (runs/<run-id>).
-        #[arg(required = true)]
-        runs: Vec<PathBuf>,
-        /// Where the PNGs go.
-        #[arg(long, default_value = "plots")]
-        out: PathBuf,
-        /// Moving-average window, episodes.
-        #[arg(long, default_value_t = 20)]
-        window: usize,
-        /// What the x-axis counts.
-        #[arg(long, value_enum, default_value = "env-steps")]
-        x: crate::plot::XAxis,
-    },
-    /// A live progress bar of a run (from its progress.json) until it ends.
-    Progress {
-        /// runs/<run-id>
-        run_dir: PathBuf,
-        /// Stop when this process (the learner) exits.
-        #[arg(long)]
-        pid: Option<u32>,
-    },
-    /// Plot the scaling study (docs/scaling.csv of deploy/scaling.sh) as a PNG.
-    PlotScaling {
-        #[arg(default_value = "docs/scaling.csv")]
-        csv: PathBuf,
-        #[arg(long, default_value = "docs/scaling.png")]
-        out: PathBuf,
-    },
     /// Check a config (with its --set overrides) and print it resolved; exit 2 if bad.
     Check {
         #[command(flatten)]
@@ -224,29 +171,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             let report = train_local::train_local(&cfg, &dir, resuming)?;
             print(&report, json)?;
         }
-        Command::Sweep {
-            configs,
-            seeds,
-            jobs,
-            out,
-            set,
-            eval_episodes,
-            report_only,
-        } => {
-            let jobs =
-                jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-            let table = crate::sweep::run(&crate::sweep::SweepArgs {
-                configs,
-                seeds,
-                jobs,
-                out,
-                set,
-                eval_episodes,
-                report_only,
-            })?;
-            print!("{}", std::fs::read_to_string(&table)?);
-            eprintln!("[sweep] results in {}", table.display());
-        }
         Command::Compact { run_dir, json } => {
             let r = crate::compact::compact(&run_dir)?;
             if json {
@@ -275,12 +199,17 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Run {
             config,
+            launch,
+            run_lock_fd,
             resume,
             json,
         } => {
             let cfg = config.load()?;
+            if let Some(fd) = run_lock_fd {
+                common::run_lock::inherit(fd);
+            }
             // The runtime writes the learner's counters however the run ends.
-            let (report, counters) = crate::runtime::run(&cfg, resume)?;
+            let (report, counters) = crate::runtime::run(&cfg, &launch.launch, resume)?;
             tracing::info!(
                 episodes = counters.episodes,
                 learner_steps = counters.learner_steps,
@@ -344,21 +273,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             }
             let report = crate::bench::bench_update(&cfg, steps, warmup);
             print(&report, json)?;
-        }
-        Command::Plot {
-            runs,
-            out,
-            window,
-            x,
-        } => {
-            for f in crate::plot::runs(&runs, &out, window.max(1), x)? {
-                println!("{}", f.display());
-            }
-        }
-        Command::Progress { run_dir, pid } => crate::progress::watch(&run_dir, pid)?,
-        Command::PlotScaling { csv, out } => {
-            crate::plot::scaling(&csv, &out)?;
-            println!("{}", out.display());
         }
         Command::Check { config } => {
             let cfg = config.load()?;

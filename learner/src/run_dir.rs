@@ -66,7 +66,7 @@ pub fn create_run_dir(cfg: &Config, run_id: Option<&str>) -> anyhow::Result<Path
 /// one) outside what a launch makes before the learner does (its `.lock`, the processes'
 /// `logs/`, and `counters/`, which replay and the actors write from their start); empty
 /// directories and links to devices may be there.
-fn reusable(dir: &Path) -> bool {
+pub fn reusable(dir: &Path) -> bool {
     fn holds_data(path: &Path, top: bool) -> bool {
         let Ok(entries) = std::fs::read_dir(path) else {
             return path.exists();

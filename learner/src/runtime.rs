@@ -86,12 +86,17 @@ fn weights_message(policies: &[PolicyWeights], header: &mut WeightsHeader) -> Ve
 }
 
 /// Runs the learner of `cfg` until `train.total_env_steps`, then shuts the run down; with
-/// `resume`, goes on from the run's latest full checkpoint.
-pub fn run(cfg: &Config, resume: bool) -> anyhow::Result<(TrainReport, LearnerCounters)> {
+/// `resume`, goes on from the run's latest full checkpoint. `launch` is the launch it
+/// belongs to.
+pub fn run(
+    cfg: &Config,
+    launch: &str,
+    resume: bool,
+) -> anyhow::Result<(TrainReport, LearnerCounters)> {
     let start = Instant::now();
     let (mut trainer, mut accounted, mut c) = begin(cfg, resume)?;
     let max_len: usize = trainer.policies().iter().map(|p| p.weights.len()).sum();
-    let ports = Ports::open(cfg, max_len)?;
+    let ports = Ports::open(cfg, launch, max_len)?;
     let mut header = WeightsHeader::default();
     ports.publish(&trainer, &accounted, &mut header)?;
     ipc::publish_copy(
@@ -322,10 +327,10 @@ struct Ports {
 }
 
 impl Ports {
-    /// Opens them for the run of `cfg`, the weights for up to `max_len` f32.
-    fn open(cfg: &Config, max_len: usize) -> anyhow::Result<Self> {
+    /// Opens them for the run of `cfg` in `launch`, the weights for up to `max_len` f32.
+    fn open(cfg: &Config, launch: &str, max_len: usize) -> anyhow::Result<Self> {
         ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
-        let bus = Bus::open(&cfg.runtime.run_id, "learner")?;
+        let bus = Bus::open(&cfg.runtime.run_id, launch, "learner")?;
         Ok(Self {
             episodes: bus.episodes_subscriber()?,
             client: bus.sample_client()?,

@@ -156,7 +156,7 @@ pub struct ResumeState {
 }
 
 /// What `progress.json` in a run directory says (rewritten about once a second), for
-/// `learner progress` and anyone watching a run.
+/// `lab progress` and anyone watching a run.
 #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Progress {
     pub env_steps: u64,

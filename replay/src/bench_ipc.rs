@@ -94,7 +94,7 @@ pub fn bench_ipc(
     per_publisher: u64,
 ) -> anyhow::Result<IpcBench> {
     ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
-    let bus = Bus::open(&cfg.runtime.run_id, "bench-replay")?;
+    let bus = Bus::open(&cfg.runtime.run_id, "", "bench-replay")?;
     let (one, one_lost) = receive_phase(cfg_args, &bus, 1, per_publisher)?;
     let (two, two_lost) = receive_phase(cfg_args, &bus, 2, per_publisher)?;
 
@@ -147,7 +147,7 @@ pub fn bench_ipc(
 /// sample requests (role "sample") and prints the percentiles.
 pub fn bench_peer(cfg: &Config, role: &str, count: u64, index: u32) -> anyhow::Result<()> {
     ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
-    let bus = Bus::open(&cfg.runtime.run_id, &format!("bench-{role}-{index}"))?;
+    let bus = Bus::open(&cfg.runtime.run_id, "", &format!("bench-{role}-{index}"))?;
     match role {
         "publish" => {
             let publisher = bus.transitions_publisher()?;

@@ -1,5 +1,5 @@
 use clap::{Parser, Subcommand};
-use common::cli::ConfigArgs;
+use common::cli::{ConfigArgs, LaunchArgs};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -17,6 +17,8 @@ enum Command {
     Run {
         #[command(flatten)]
         config: ConfigArgs,
+        #[command(flatten)]
+        launch: LaunchArgs,
         /// Sleep this many microseconds per received slice (tests a slow consumer).
         #[arg(long, default_value_t = 0)]
         slow_us: u64,
@@ -66,11 +68,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Run {
             config,
+            launch,
             slow_us,
             resume,
         } => {
             let cfg = config.load()?;
-            let c = replay::service::run(&cfg, std::time::Duration::from_micros(slow_us), resume)?;
+            let slow = std::time::Duration::from_micros(slow_us);
+            let c = replay::service::run(&cfg, &launch.launch, slow, resume)?;
             let json = serde_json::to_string(&c)?;
             cfg.write_counters("replay", &json)?;
             tracing::info!(

@@ -41,8 +41,13 @@ pub struct ReplayCounters {
 
 /// Serves the run of `cfg` until the learner's shutdown (or a termination signal); with
 /// `resume`, from the buffer of the run's latest checkpoint. `slow` adds a delay per
-/// received slice (for the slow-consumer test).
-pub fn run(cfg: &Config, slow: Duration, resume: bool) -> anyhow::Result<ReplayCounters> {
+/// received slice (for the slow-consumer test). `launch` is the launch it belongs to.
+pub fn run(
+    cfg: &Config,
+    launch: &str,
+    slow: Duration,
+    resume: bool,
+) -> anyhow::Result<ReplayCounters> {
     let mut c = ReplayCounters {
         per_actor: vec![0; cfg.runtime.actors as usize],
         per_actor_inserted: vec![0; cfg.runtime.actors as usize],
@@ -63,7 +68,7 @@ pub fn run(cfg: &Config, slow: Duration, resume: bool) -> anyhow::Result<ReplayC
     };
     let mut episodes = Assembler::new(inserted);
     ipc::setup(std::path::Path::new(&cfg.runtime.iceoryx2_config))?;
-    let bus = Bus::open(&cfg.runtime.run_id, "replay")?;
+    let bus = Bus::open(&cfg.runtime.run_id, launch, "replay")?;
     ipc::cleanup_stale(&bus);
     let transitions = bus.transitions_subscriber()?;
     let server = bus.sample_server(cfg.algo.batch_size)?;

@@ -15,7 +15,26 @@ pub fn bin_dir() -> PathBuf {
         .to_path_buf()
 }
 
-/// A command for one of the workspace's binaries (`actor`, `replay`, `learner`).
+/// A command for `program` whose SIGINT, SIGTERM and SIGHUP start at their defaults,
+/// whatever this test inherited: a suite started from a background job (`cmd &` in a
+/// script ignores SIGINT) tests the processes as a terminal starts them.
+pub fn command(program: impl AsRef<std::ffi::OsStr>) -> Command {
+    use std::os::unix::process::CommandExt;
+    let mut c = Command::new(program);
+    // SAFETY: signal(2) between fork and exec is async-signal-safe.
+    unsafe {
+        c.pre_exec(|| {
+            for signal in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
+                libc::signal(signal, libc::SIG_DFL);
+            }
+            Ok(())
+        });
+    }
+    c
+}
+
+/// A command for one of the workspace's binaries (`actor`, `replay`, `learner`, `lab`),
+/// run from the workspace root.
 pub fn bin(name: &str) -> Command {
     let path = bin_dir().join(name);
     assert!(
@@ -23,8 +42,17 @@ pub fn bin(name: &str) -> Command {
         "{} is missing: run the tests with `cargo test --release --workspace`",
         path.display()
     );
-    let mut c = Command::new(path);
+    let mut c = command(path);
     c.current_dir(workspace_root());
+    c
+}
+
+/// A command for one of the project's scripts (`deploy/local.sh`), run from the
+/// workspace root.
+pub fn script(path: &str) -> Command {
+    let root = workspace_root();
+    let mut c = command(root.join(path));
+    c.current_dir(root);
     c
 }
 

@@ -84,7 +84,7 @@ fn render_writes_pngs() {
     let out = run(c, LIMIT);
     assert_eq!(out.status.code(), Some(2), "{}", texts(&out).1);
     assert!(texts(&out).1.contains("--out"), "{}", texts(&out).1);
-    let mut c = bin("learner");
+    let mut c = bin("lab");
     c.args([
         "sweep",
         "--config",
@@ -245,8 +245,8 @@ fn the_launcher_refuses_bad_input_before_starting_anything() {
         (vec!["1", "--bogus"], "--bogus"),
         (vec!["1", "--run-id", ".."], "runtime.run_id"),
         (vec!["1", "--run-id", "a/b"], "runtime.run_id"),
-        (vec!["1", "--config"], "--config needs a file"),
-        (vec!["1", "--set"], "--set needs KEY=VALUE"),
+        (vec!["1", "--config"], "'--config <FILE>'"),
+        (vec!["1", "--set"], "'--set <KEY=VALUE>'"),
         (
             vec!["1", "--run-id", existing.as_str()],
             "a run with this id exists",
@@ -259,8 +259,8 @@ fn the_launcher_refuses_bad_input_before_starting_anything() {
         (vec!["--resume", unfinished], "checkpoints/latest"),
         (vec!["0", "--resume", unfinished], "runtime.actors"),
     ] {
-        let mut c = std::process::Command::new(root.join("deploy/local.sh"));
-        c.args(&args).current_dir(&root);
+        let mut c = tests::script("deploy/local.sh");
+        c.args(&args);
         let out = run(c, LIMIT);
         let (_, stderr) = texts(&out);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
@@ -309,7 +309,6 @@ fn the_launcher_refuses_bad_input_before_starting_anything() {
 
 #[test]
 fn the_benchmark_and_claims_scripts_refuse_bad_flags_before_setting_up() {
-    let root = tests::workspace_root();
     for (line, needle) in [
         ("bench-update.sh --steps", "--steps needs a number"),
         ("bench-update.sh --repeat 0", "--repeat: expected"),
@@ -323,9 +322,8 @@ fn the_benchmark_and_claims_scripts_refuse_bad_flags_before_setting_up() {
         ("exploration.sh --seeds 4", "unknown argument --seeds"),
     ] {
         let mut words = line.split(' ');
-        let script = root.join("deploy").join(words.next().unwrap());
-        let mut c = std::process::Command::new(script);
-        c.args(words).current_dir(&root);
+        let mut c = tests::script(&format!("deploy/{}", words.next().unwrap()));
+        c.args(words);
         let out = run(c, LIMIT);
         let (_, stderr) = texts(&out);
         assert_eq!(out.status.code(), Some(2), "{line}: {stderr}");

@@ -32,11 +32,9 @@ fn launch(id: &str, sets: &[&str]) -> std::process::Child {
 
 /// `deploy/local.sh ARGS --set SETS...`, output captured.
 fn launcher(args: &[&str], sets: &[&str]) -> std::process::Child {
-    let root = workspace_root();
-    let mut c = Command::new(root.join("deploy/local.sh"));
+    let mut c = tests::script("deploy/local.sh");
     c.args(args)
         .args(sets.iter().flat_map(|s| ["--set", s]))
-        .current_dir(&root)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
@@ -611,12 +609,10 @@ fn ctrl_c_from_a_terminal_saves_the_run_and_says_how_to_go_on() {
 /// (as a terminal gives a job), output captured, with `ignored` signals set to be ignored
 /// (as `cmd &` in a script or `trap "" INT` pass them on).
 fn launch_in_own_session(id: &str, ignored: &'static [i32]) -> std::process::Child {
-    let root = workspace_root();
-    let mut c = Command::new(root.join("deploy/local.sh"));
+    let mut c = tests::script("deploy/local.sh");
     c.args(["1", "--config", "configs/pendulum/sac.toml", "--run-id", id])
         .args(["--set", "train.total_env_steps=1000000"])
         .args(["--set", "train.checkpoint_every=5"])
-        .current_dir(&root)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
@@ -998,23 +994,30 @@ fn a_stopped_learner_ends_the_run_within_a_bound() {
 fn a_launcher_started_with_sigint_ignored_still_stops_on_ctrl_c() {
     // Issue (QA D4): `trap "" INT; exec deploy/local.sh ...` (or `cmd &` in a script)
     // could not be stopped by SIGINT: a bash trap cannot catch a signal ignored at start.
-    let id = unique("ignored");
-    let child = await_first_checkpoint(
-        launch_in_own_session(&id, &[libc::SIGINT, libc::SIGHUP]),
-        &id,
-    );
-    let pid = child.id() as i32;
-    assert_eq!(
-        unsafe { libc::getpgid(pid) },
-        pid,
-        "the launcher leads its group"
-    );
-    unsafe { libc::kill(-pid, libc::SIGINT) };
-    let (code, stdout, stderr) = finish(child, &id);
-    assert_eq!(code, Some(130), "{stderr}");
-    assert!(
-        stdout.contains("go on with: deploy/local.sh --resume"),
-        "{stdout}"
-    );
-    std::fs::remove_dir_all(run_dir(&id)).ok();
+    // The launcher (`lab launch`) installs its handlers whatever it inherited.
+    for signal in [libc::SIGINT, libc::SIGTERM] {
+        let id = unique("ignored");
+        let ignored = &[libc::SIGINT, libc::SIGTERM, libc::SIGHUP];
+        let child = await_first_checkpoint(launch_in_own_session(&id, ignored), &id);
+        let pid = child.id() as i32;
+        assert_eq!(
+            unsafe { libc::getpgid(pid) },
+            pid,
+            "the launcher leads its group"
+        );
+        unsafe { libc::kill(-pid, signal) };
+        let (code, stdout, stderr) = finish(child, &id);
+        assert_eq!(code, Some(130), "signal {signal}: {stderr}");
+        assert!(
+            stdout.contains("go on with: deploy/local.sh --resume"),
+            "signal {signal}: {stdout}"
+        );
+        let report = json(run_dir(&id).join("report.json"));
+        assert_eq!(
+            std::fs::read_to_string(run_dir(&id).join("checkpoints/latest")).unwrap(),
+            format!("{:010}", report["episodes"].as_u64().unwrap()),
+            "signal {signal}: saved as it stood"
+        );
+        std::fs::remove_dir_all(run_dir(&id)).ok();
+    }
 }

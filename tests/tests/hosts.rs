@@ -46,10 +46,8 @@ fn finish(mut child: std::process::Child, what: &str) -> (Option<i32>, String, S
 /// `program args...` from the project root in a process group of its own (as a terminal
 /// starts a job), output captured.
 fn spawn(program: &str, args: &[&str]) -> std::process::Child {
-    let root = workspace_root();
-    Command::new(root.join(program))
+    tests::script(program)
         .args(args)
-        .current_dir(&root)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

@@ -65,7 +65,7 @@ fn train_local_then_eval_the_checkpoint() {
 
     // Charts of the run (twice: two runs of one method are one curve with a spread).
     let plots = runs.join("plots");
-    let mut c = bin("learner");
+    let mut c = bin("lab");
     c.arg("plot").arg(&dir).arg(&dir).arg("--out").arg(&plots);
     let out = run(c, LIMIT);
     assert!(out.status.success(), "{}", texts(&out).1);
@@ -139,7 +139,7 @@ fn bad_learner_input_exits_2() {
     )
     .unwrap();
     std::fs::write(runs.join("empty/episodes.csv"), "actor,episode\n").unwrap();
-    let mut c = bin("learner");
+    let mut c = bin("lab");
     c.args(["plot", "--out"])
         .arg(runs.join("plots"))
         .arg(runs.join("empty"));
@@ -732,7 +732,7 @@ fn overlapped_acting_lags_one_update_repeats_and_resumes_exactly() {
 fn a_sweep_runs_configs_by_seeds_skips_finished_runs_and_refuses_bad_input() {
     let out_dir = runs_dir("sweep");
     let sweep = |extra: &[&str]| {
-        let mut c = bin("learner");
+        let mut c = bin("lab");
         c.args([
             "sweep",
             "--config",
@@ -953,16 +953,16 @@ fn a_changed_checkpoint_file_is_refused_by_name() {
     std::fs::remove_dir_all(&runs).ok();
 }
 
-/// `learner progress DIR` (no --pid), with a watchdog.
+/// `lab progress DIR` (no --pid), with a watchdog.
 fn progress(dir: &std::path::Path) -> std::process::Output {
-    let mut c = bin("learner");
+    let mut c = bin("lab");
     c.arg("progress").arg(dir);
     run(c, Duration::from_secs(30))
 }
 
 #[test]
 fn progress_ends_for_a_finished_a_dead_and_a_missing_run() {
-    // Issue: `learner progress` on a missing or dead run waited forever.
+    // Issue: `lab progress` on a missing or dead run waited forever.
     let runs = runs_dir("progress");
     let out = train(&runs, "r", &[]);
     assert!(out.status.success(), "{}", texts(&out).1);

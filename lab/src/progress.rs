@@ -1,11 +1,11 @@
-//! `learner progress RUN_DIR`: a live progress bar of a run (env steps of the total,
+//! `lab progress RUN_DIR`: a live progress bar of a run (env steps of the total,
 //! episodes/s, learner steps/s, recent success rate and return, ETA), read from the
 //! run's `progress.json`; ends when the run ends, when the learner process is gone, or when
 //! a run nobody is writing has been still for a while.
 
-use crate::trainer::Progress;
 use common::cli::BadInput;
 use indicatif::{ProgressBar, ProgressStyle};
+use learner::trainer::Progress;
 use std::path::Path;
 use std::time::{Duration, SystemTime};
 

@@ -1,7 +1,7 @@
 //! Runs read back for comparison: their resolved config, `episodes.csv` and `eval.csv`;
 //! grouping by the whole config except the seed (and the keys that only say where a run
 //! lives or how often it reports); labels that name the method and the keys that differ;
-//! and each run's summary figures (what `learner sweep` tabulates and `learner plot` draws).
+//! and each run's summary figures (what `lab sweep` tabulates and `lab plot` draws).
 
 use anyhow::Context;
 use common::config::{Schedule, TemperatureSetting};

@@ -1,15 +1,16 @@
-//! `learner sweep`: configs x seeds as `learner train-local` jobs, up to `--jobs` at a time;
+//! `lab sweep`: configs x seeds as `learner train-local` jobs, up to `--jobs` at a time;
 //! finished runs are skipped and stopped ones resumed from their checkpoints, so running
 //! the same command again goes on where a sweep stopped. At the end every run is evaluated
 //! on held-out episodes and the results table (Markdown and CSV) and the charts are
 //! written beside the runs.
 
+use crate::launch::process::{sibling, Process};
 use crate::results::{self, mean_std, RunData};
 use anyhow::Context;
 use common::cli::{BadInput, Interrupted};
 use common::Config;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
@@ -17,7 +18,7 @@ use std::time::{Duration, Instant};
 /// that training never evaluated on.
 pub const HELD_OUT: u64 = 1000;
 
-/// What `learner sweep` was asked.
+/// What `lab sweep` was asked.
 pub struct SweepArgs {
     pub configs: Vec<PathBuf>,
     pub seeds: Vec<u64>,
@@ -153,21 +154,10 @@ fn plan(a: &SweepArgs) -> anyhow::Result<Vec<Job>> {
     Ok(jobs)
 }
 
-/// This learner binary's path. A binary rebuilt while the sweep runs leaves the running
-/// one unlinked (Linux then names it `... (deleted)`): the jobs start from the new one.
-fn learner_binary() -> anyhow::Result<PathBuf> {
-    let exe = std::env::current_exe().context("finding the learner binary")?;
-    let text = exe.to_string_lossy();
-    Ok(match text.strip_suffix(" (deleted)") {
-        Some(path) if Path::new(path).exists() => PathBuf::from(path),
-        _ => exe,
-    })
-}
-
 /// Starts `job` as a child `learner train-local` (a new run or `--resume`), its output
 /// appended to `<run dir>.log`.
-fn start(job: &Job) -> anyhow::Result<Child> {
-    let mut cmd = Command::new(learner_binary()?);
+fn start(job: &Job) -> anyhow::Result<Process> {
+    let mut cmd = Command::new(sibling("learner")?);
     cmd.arg("train-local");
     match job.state {
         State::Resume => {
@@ -186,17 +176,9 @@ fn start(job: &Job) -> anyhow::Result<Child> {
                 .arg(job.dir.file_name().expect("a run directory name"));
         }
     }
-    let log = job.dir.with_extension("log");
-    let file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&log)
-        .with_context(|| format!("opening {}", log.display()))?;
-    cmd.stdout(file.try_clone()?)
-        .stderr(file)
-        .stdin(Stdio::null());
     cmd.env("NO_COLOR", "1");
-    cmd.spawn().context("starting learner train-local")
+    let log = job.dir.with_extension("log");
+    Process::start(cmd, &log, &log)
 }
 
 /// A run's `report.json` (`None` without a readable one).
@@ -216,7 +198,7 @@ fn env_steps_done(dir: &Path) -> u64 {
 fn fraction_done(dir: &Path) -> f64 {
     std::fs::read_to_string(dir.join("progress.json"))
         .ok()
-        .and_then(|t| serde_json::from_str::<crate::trainer::Progress>(&t).ok())
+        .and_then(|t| serde_json::from_str::<learner::trainer::Progress>(&t).ok())
         .map_or(0.0, |p| {
             p.env_steps as f64 / p.total_env_steps.max(1) as f64
         })
@@ -256,7 +238,7 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<PathBuf> {
     let mut queue: std::collections::VecDeque<usize> = (0..total)
         .filter(|&i| jobs[i].state != State::Done)
         .collect();
-    let mut running: Vec<(usize, Child, Instant)> = Vec::new();
+    let mut running: Vec<(usize, Process)> = Vec::new();
     let mut failed = Vec::new();
     let mut last_status = Instant::now();
     let mut forwarded = false;
@@ -267,10 +249,9 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<PathBuf> {
                 Ok(child) => child,
                 Err(e) => {
                     // Stop the running jobs the way a signal would (they save), then fail.
-                    for (_, child, _) in &mut running {
-                        // SAFETY: kill(2) on the pid of a child this process started.
-                        unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-                        let _ = child.wait();
+                    for (_, job) in &mut running {
+                        job.ask_to_stop();
+                        let _ = job.wait();
                     }
                     return Err(e.context(format!("starting {}", jobs[i].dir.display())));
                 }
@@ -284,24 +265,23 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<PathBuf> {
                     "new"
                 }
             );
-            running.push((i, child, Instant::now()));
+            running.push((i, child));
         }
         if stop.load(Ordering::Relaxed) && !forwarded {
             forwarded = true;
             queue.clear();
             // A signal to the sweep alone (not its process group) reaches the jobs too:
             // each saves its checkpoint and exits.
-            for (_, child, _) in &running {
-                // SAFETY: kill(2) on the pid of a child this process started and still owns.
-                unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+            for (_, job) in &running {
+                job.ask_to_stop();
             }
         }
         std::thread::sleep(Duration::from_millis(500));
         let mut k = 0;
         while k < running.len() {
             if let Some(status) = running[k].1.try_wait()? {
-                let (i, _, t0) = running.swap_remove(k);
-                let minutes = t0.elapsed().as_secs_f64() / 60.0;
+                let (i, job) = running.swap_remove(k);
+                let minutes = job.started.elapsed().as_secs_f64() / 60.0;
                 if status.success() {
                     jobs[i].state = State::Done;
                     eprintln!("[sweep] done {} ({minutes:.1} min)", jobs[i].dir.display());
@@ -322,7 +302,7 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<PathBuf> {
             let finished = jobs.iter().filter(|j| j.state == State::Done).count();
             let now: Vec<String> = running
                 .iter()
-                .map(|(i, _, _)| {
+                .map(|(i, _)| {
                     let j = &jobs[*i];
                     format!(
                         "{}-s{} {:.0} %",
@@ -358,16 +338,16 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<PathBuf> {
 }
 
 /// The held-out evaluation of a finished run (cached in `final_eval.json`).
-fn held_out_eval(job: &Job, episodes: u32) -> anyhow::Result<crate::evaluation::EvalReport> {
+fn held_out_eval(job: &Job, episodes: u32) -> anyhow::Result<learner::evaluation::EvalReport> {
     let cache = job.dir.join("final_eval.json");
     if let Some(r) = std::fs::read_to_string(&cache)
         .ok()
-        .and_then(|t| serde_json::from_str::<crate::evaluation::EvalReport>(&t).ok())
+        .and_then(|t| serde_json::from_str::<learner::evaluation::EvalReport>(&t).ok())
         .filter(|r| r.episodes == episodes && r.seed == HELD_OUT + job.seed)
     {
         return Ok(r);
     }
-    let r = crate::evaluation::evaluate_checkpoint(
+    let r = learner::evaluation::evaluate_checkpoint(
         &job.dir.join("checkpoint.safetensors"),
         Some(episodes),
         Some(HELD_OUT + job.seed),
@@ -409,7 +389,7 @@ fn cpus(dir: &Path) -> String {
 struct RunRow {
     seed: u64,
     summary: results::Summary,
-    eval: crate::evaluation::EvalReport,
+    eval: learner::evaluation::EvalReport,
     wall: f64,
 }
 
