@@ -12,6 +12,8 @@ cd "$root"
 cargo fmt --all -- --check
 # No import circles between files (between files, not only crates): from the `use` lines.
 python3 deploy/import-circles.py
+# Building one crate and the workspace do not rebuild each other's dependencies.
+python3 deploy/feature-unification.py
 cargo test --release --workspace --locked "$@"
 if [ $# -eq 0 ]; then
   # With MKL's own vendor check (its other kernels on a CPU not Intel's; the default picks

@@ -5,7 +5,8 @@
 
 use crate::env::{Env, EnvSpec, Observation, Outcome, Step, MAX_TERMS};
 use crate::expert::Expert;
-use common::config::{Config, Method, Schedule, Selection};
+use common::config::{Config, Schedule, Selection};
+use common::method::MethodSpec;
 use common::policy::{Inputs, Policy, PolicyLayout, PolicyWeights};
 use common::transition::{fill, Acting, EpisodeId, SKILL_DIM};
 use common::{Rng, Transition};
@@ -35,7 +36,7 @@ pub enum WeightsError {
 
 /// The acting agent of one actor.
 pub struct Agent {
-    method: Method,
+    method: &'static MethodSpec,
     inputs: Vec<Inputs>,
     input_sizes: Vec<usize>,
     action_dim: usize,
@@ -69,13 +70,9 @@ pub struct Agent {
 impl Agent {
     /// An agent for `cfg`'s method on an env of `spec`.
     pub fn new(cfg: &Config, spec: &EnvSpec) -> Self {
-        let method = cfg.algo.method;
-        let inputs = Inputs::of(method);
-        let skill_dim = if method.uses_skills() {
-            cfg.diayn.skill_dim
-        } else {
-            0
-        };
+        let method = cfg.algo.method.spec();
+        let inputs = method.policies.to_vec();
+        let skill_dim = method.skill_dim(cfg);
         let input_sizes = inputs
             .iter()
             .map(|i| i.size(spec.state_dim, spec.z_dim, skill_dim))
@@ -123,7 +120,7 @@ impl Agent {
     ) -> Result<(), WeightsError> {
         if weights.len() != self.inputs.len() {
             return Err(WeightsError::Count {
-                method: self.method.name(),
+                method: self.method.name,
                 got: weights.len(),
                 want: self.inputs.len(),
             });
@@ -153,7 +150,7 @@ impl Agent {
     }
 
     fn choose(&mut self, fraction: f64) -> usize {
-        if self.method.is_ebe() && self.rng.uniform() < self.epsilon.at(fraction) {
+        if self.method.has_heuristic() && self.rng.uniform() < self.epsilon.at(fraction) {
             1
         } else {
             0
@@ -192,7 +189,7 @@ impl Agent {
 
     /// The epsilon in force at `fraction` (0 for methods without pi_z).
     pub fn epsilon(&self, fraction: f64) -> f64 {
-        if self.method.is_ebe() {
+        if self.method.has_heuristic() {
             self.epsilon.at(fraction)
         } else {
             0.0
@@ -234,7 +231,11 @@ impl Agent {
     /// Has `act_deterministic` run EBE-AC's heuristic policy pi_z instead of the deployed
     /// pi_s (to evaluate what pi_z does on its own). Panics for a method without pi_z.
     pub fn evaluate_heuristic(&mut self) {
-        assert!(self.method.is_ebe(), "{} has no pi_z", self.method.name());
+        assert!(
+            self.method.has_heuristic(),
+            "{} has no pi_z",
+            self.method.name
+        );
         self.evaluated = 1;
     }
 

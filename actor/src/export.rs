@@ -9,7 +9,7 @@
 use crate::env;
 use common::cli::BadInput;
 use common::config::Config;
-use common::policy::{Inputs, Policy, PolicyWeights, LOG_STD_MAX, LOG_STD_MIN, NORM_CLIP};
+use common::policy::{Head, Inputs, Policy, PolicyWeights, LOG_STD_MAX, LOG_STD_MIN, NORM_CLIP};
 use safetensors::tensor::TensorView;
 use safetensors::Dtype;
 use std::collections::HashMap;
@@ -44,8 +44,8 @@ pub fn export(checkpoint: &Path, out: &Path) -> anyhow::Result<ExportReport> {
     let mut meta = metadata(&cfg);
     meta.insert("policies".into(), names.join(","));
     let mut tensors: Vec<(String, Vec<usize>, Vec<f32>)> = Vec::new();
-    let inputs = Inputs::of(cfg.algo.method);
-    for ((p, name), what) in policies.iter().zip(names).zip(&inputs) {
+    let inputs = cfg.algo.method.spec().policies;
+    for ((p, name), what) in policies.iter().zip(names).zip(inputs) {
         describe(&mut meta, name, p, *what);
         layer_tensors(name, p, &mut tensors);
         check_tensors(name, p, cfg.run.seed, &mut tensors)
@@ -113,10 +113,11 @@ fn is_export(path: &Path) -> bool {
 /// The run-wide metadata: method, task, sizes, and how the network computes.
 fn metadata(cfg: &Config) -> HashMap<String, String> {
     let spec = env::spec(cfg.run.task, &cfg.env);
-    let skill = if cfg.algo.method.uses_skills() {
-        cfg.diayn.skill_dim
-    } else {
-        0
+    let method = cfg.algo.method.spec();
+    let skill = method.skill_dim(cfg);
+    let output = match method.head {
+        Head::SquashedGaussian => "mean (action_size) then log_std (action_size); action = tanh(mean) deterministic, tanh(mean + exp(log_std) * N(0, 1)) sampled".to_string(),
+        Head::Deterministic { noise } => format!("mean (action_size); action = tanh(mean) deterministic, clamp(tanh(mean) + {noise} * N(0, 1), -1, 1) sampled"),
     };
     [
         ("format", "ebe-ac policies, layout version 1".to_string()),
@@ -128,10 +129,7 @@ fn metadata(cfg: &Config) -> HashMap<String, String> {
         ("skill_size", skill.to_string()),
         ("action_size", spec.action_dim.to_string()),
         ("activation", "relu".to_string()),
-        (
-            "output",
-            "mean (action_size) then log_std (action_size); action = tanh(mean) deterministic, tanh(mean + exp(log_std) * N(0, 1)) sampled".to_string(),
-        ),
+        ("output", output),
         ("log_std_clamp", format!("{LOG_STD_MIN},{LOG_STD_MAX}")),
         (
             "normalization",

@@ -9,8 +9,8 @@
 use crate::acting::{run_episode, Agent, EpisodeSummary};
 use crate::env;
 use common::ipc::{self, Bus, ControlMsg, EpisodeMsg, Role, WeightsHeader, SLICE};
+use common::policy::PolicyLayout;
 use common::policy::PolicyWeights;
-use common::policy::{Inputs, PolicyLayout};
 use common::transition::EpisodeId;
 use common::{seeds, Config, Transition};
 use std::time::{Duration, Instant};
@@ -51,20 +51,8 @@ impl From<&EpisodeMsg> for EpisodeSummary {
 
 /// The layouts of the policies `cfg`'s method acts with on `spec`.
 pub fn layouts(cfg: &Config, spec: &env::EnvSpec) -> Vec<PolicyLayout> {
-    let skill = if cfg.algo.method.uses_skills() {
-        cfg.diayn.skill_dim
-    } else {
-        0
-    };
-    Inputs::of(cfg.algo.method)
-        .into_iter()
-        .map(|i| PolicyLayout {
-            input: i.size(spec.state_dim, spec.z_dim, skill),
-            hidden: cfg.network.actor_hidden.clone(),
-            action: spec.action_dim,
-            normalized: cfg.algo.normalize_observations,
-        })
-        .collect()
+    let method = cfg.algo.method.spec();
+    method.layouts(cfg, spec.state_dim, spec.z_dim, spec.action_dim)
 }
 
 /// Splits a weights message into the policies of `layouts`, checking the layout hashes.

@@ -169,49 +169,7 @@ impl Default for EnvConfig {
     }
 }
 
-/// The learning methods (`docs/algorithms.md`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "snake_case")]
-#[value(rename_all = "snake_case")]
-pub enum Method {
-    /// SAC v2 with automatic temperature; policy input s.
-    Sac,
-    /// SAC on (s, z) (appendix D.4).
-    SacZ,
-    /// SAC with DIAYN's continuous skills and pseudo-reward; input (s, k).
-    Diayn,
-    /// DIAYN on (s, z, k).
-    DiaynZ,
-    /// EBE-AC: pi_s(a|s) deployed, pi_z(a|s,z) explores with a bounded information bonus.
-    EbeAc,
-    /// EBE-AC with DIAYN skills for both policies.
-    EbeAcDiayn,
-}
-
-impl Method {
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::Sac => "sac",
-            Method::SacZ => "sac_z",
-            Method::Diayn => "diayn",
-            Method::DiaynZ => "diayn_z",
-            Method::EbeAc => "ebe_ac",
-            Method::EbeAcDiayn => "ebe_ac_diayn",
-        }
-    }
-    /// Whether the (deployed) policy sees the heuristic z.
-    pub fn plain_policy_sees_z(self) -> bool {
-        matches!(self, Method::SacZ | Method::DiaynZ)
-    }
-    /// Whether DIAYN skills and the discriminator are used.
-    pub fn uses_skills(self) -> bool {
-        matches!(self, Method::Diayn | Method::DiaynZ | Method::EbeAcDiayn)
-    }
-    /// Whether there is a second policy pi_z (EBE-AC).
-    pub fn is_ebe(self) -> bool {
-        matches!(self, Method::EbeAc | Method::EbeAcDiayn)
-    }
-}
+pub use crate::method::Method;
 
 /// The SAC core shared by every method (Table 1 of the paper).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

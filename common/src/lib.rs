@@ -11,6 +11,7 @@ pub mod counters;
 pub mod cut;
 pub mod files;
 pub mod ipc;
+pub mod method;
 pub mod policy;
 pub mod rng;
 pub mod run_lock;

@@ -1,16 +1,17 @@
-//! The acting policy in plain Rust: the tanh-squashed Gaussian MLP that the learner trains
-//! in libtorch, evaluated on a flat f32 weight array, so that actors never link libtorch.
+//! The acting policy in plain Rust: the MLP that the learner trains in libtorch, evaluated
+//! on a flat f32 weight array, so that actors never link libtorch.
 //!
 //! Weight layout (version 1): with observation normalization (`algo.normalize_observations`)
 //! first the input's mean `[in]` and inverse standard deviation `[in]` (the input becomes
 //! `clamp((x - mean) * inv_std, -NORM_CLIP, NORM_CLIP)`); then for each linear layer in
 //! order, its weight as `[out][in]` row-major (PyTorch's `nn.Linear` layout), then its
-//! bias `[out]`. Layer sizes are
-//! `input -> hidden... -> 2 * action`; ReLU after every layer but the last; the last
-//! layer's outputs are the mean (first `action`) and the log-std (next `action`, clamped
-//! to [`LOG_STD_MIN`, `LOG_STD_MAX`]). The action is `tanh(mean + exp(log_std) * eps)`,
-//! or `tanh(mean)` when acting deterministically. [`PolicyLayout::hash`] identifies the
-//! layout so that weights are never applied to a network of another shape.
+//! bias `[out]`. ReLU after every layer but the last. The last layer depends on the
+//! [`Head`]: a squashed Gaussian (SAC) has `2 * action` outputs, the mean (first `action`)
+//! and the log-std (next `action`, clamped to [`LOG_STD_MIN`, `LOG_STD_MAX`]), and acts
+//! `tanh(mean + exp(log_std) * eps)`; a deterministic head (TD3) has `action` outputs and
+//! acts `clamp(tanh(out) + noise * eps, -1, 1)`; both act `tanh(mean)` when acting
+//! deterministically. [`PolicyLayout::hash`] identifies the layout so that weights are
+//! never applied to a network of another shape.
 
 use crate::Rng;
 
@@ -19,6 +20,26 @@ pub const LOG_STD_MIN: f32 = -20.0;
 pub const LOG_STD_MAX: f32 = 2.0;
 /// Normalized inputs are clipped to +- this many standard deviations (SB3's VecNormalize).
 pub const NORM_CLIP: f32 = 10.0;
+
+/// What a policy network outputs and how an action is drawn from it in training.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Head {
+    /// Mean and log-std: `tanh(mean + exp(log_std) * eps)`, eps ~ N(0, 1) (SAC).
+    SquashedGaussian,
+    /// The action before its tanh: `clamp(tanh(out) + noise * eps, -1, 1)` (TD3's
+    /// exploration noise, in action units).
+    Deterministic { noise: f32 },
+}
+
+impl Head {
+    /// The network's outputs for an action of `action` dimensions.
+    pub fn outputs(self, action: usize) -> usize {
+        match self {
+            Head::SquashedGaussian => 2 * action,
+            Head::Deterministic { .. } => action,
+        }
+    }
+}
 
 /// What a policy sees, concatenated in this order: the state s, then the heuristic z
 /// (if `z`), then the DIAYN skill k (if `skill`).
@@ -29,20 +50,6 @@ pub struct Inputs {
 }
 
 impl Inputs {
-    /// The policies a method acts with, deployed one first (EBE-AC: pi_s, then pi_z).
-    pub fn of(method: crate::config::Method) -> Vec<Inputs> {
-        let skill = method.uses_skills();
-        let plain = Inputs {
-            z: method.plain_policy_sees_z(),
-            skill,
-        };
-        if method.is_ebe() {
-            vec![plain, Inputs { z: true, skill }]
-        } else {
-            vec![plain]
-        }
-    }
-
     pub fn size(&self, state: usize, z: usize, skill: usize) -> usize {
         state + if self.z { z } else { 0 } + if self.skill { skill } else { 0 }
     }
@@ -73,22 +80,23 @@ pub struct PolicyWeights {
 }
 
 /// The shape of a policy network.
-#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct PolicyLayout {
     pub input: usize,
     pub hidden: Vec<usize>,
     pub action: usize,
     /// The weights start with the input's normalization (mean, inverse std).
     pub normalized: bool,
+    pub head: Head,
 }
 
 impl PolicyLayout {
-    /// Layer widths from input to output (`2 * action` outputs).
+    /// Layer widths from input to output (`head.outputs(action)` outputs).
     pub fn sizes(&self) -> Vec<usize> {
         let mut v = Vec::with_capacity(self.hidden.len() + 2);
         v.push(self.input);
         v.extend_from_slice(&self.hidden);
-        v.push(2 * self.action);
+        v.push(self.head.outputs(self.action));
         v
     }
 
@@ -123,6 +131,10 @@ impl PolicyLayout {
         eat(1); // layout version
         if self.normalized {
             eat(u64::MAX);
+        }
+        if let Head::Deterministic { noise } = self.head {
+            eat(u64::MAX - 1);
+            eat(noise.to_bits() as u64);
         }
         for s in self.sizes() {
             eat(s as u64);
@@ -176,7 +188,8 @@ impl Policy {
         &self.weights
     }
 
-    /// The network's raw outputs for `input`: mean then (clamped) log-std.
+    /// The network's raw outputs for `input`: the mean, then the (clamped) log-std of a
+    /// squashed Gaussian (empty for a deterministic head).
     pub fn forward(&mut self, input: &[f32]) -> (&[f32], &[f32]) {
         assert_eq!(input.len(), self.layout.input, "policy input size");
         let sizes = self.layout.sizes();
@@ -208,25 +221,33 @@ impl Policy {
             std::mem::swap(&mut self.a, &mut self.b);
         }
         let act = self.layout.action;
-        for v in &mut self.a[act..2 * act] {
+        let outputs = self.layout.head.outputs(act);
+        for v in &mut self.a[act..outputs] {
             *v = v.clamp(LOG_STD_MIN, LOG_STD_MAX);
         }
-        (&self.a[..act], &self.a[act..2 * act])
+        (&self.a[..act], &self.a[act..outputs])
     }
 
-    /// Writes the action for `input` into `out`: sampled with `noise`, or the
-    /// deterministic `tanh(mean)` when `noise` is `None`.
+    /// Writes the action for `input` into `out`: drawn with `noise` as the head says, or
+    /// the deterministic `tanh(mean)` when `noise` is `None`.
     pub fn act(&mut self, input: &[f32], noise: Option<&mut Rng>, out: &mut [f32]) {
         let act = self.layout.action;
+        let head = self.layout.head;
         let (mean, log_std) = self.forward(input);
-        match noise {
-            Some(rng) => {
+        match (noise, head) {
+            (Some(rng), Head::SquashedGaussian) => {
                 for i in 0..act {
                     let eps = rng.normal() as f32;
                     out[i] = (mean[i] + log_std[i].exp() * eps).tanh();
                 }
             }
-            None => {
+            (Some(rng), Head::Deterministic { noise }) => {
+                for i in 0..act {
+                    let eps = rng.normal() as f32;
+                    out[i] = (mean[i].tanh() + noise * eps).clamp(-1.0, 1.0);
+                }
+            }
+            (None, _) => {
                 for i in 0..act {
                     out[i] = mean[i].tanh();
                 }
@@ -247,6 +268,7 @@ mod tests {
             hidden: vec![2],
             action: 1,
             normalized: false,
+            head: Head::SquashedGaussian,
         };
         assert_eq!(layout.param_count(), 12);
         let w = vec![1.0, 0.0, 0.0, 1.0, 0.0, -5.0, 1.0, 1.0, 0.0, 0.0, 0.0, 9.0];
@@ -277,5 +299,45 @@ mod tests {
         let mut p = Policy::new(normalized, nw).unwrap();
         assert_eq!(p.forward(&[3.0, 7.0]).0, &[2.0]);
         assert_eq!(p.forward(&[1e6, 1.0]).0, &[NORM_CLIP], "clipped");
+    }
+
+    #[test]
+    fn a_deterministic_head_acts_its_tanh_plus_clamped_noise() {
+        // 1 -> 1 (action 1, no hidden layer): out = 2 x.
+        let layout = PolicyLayout {
+            input: 1,
+            hidden: vec![],
+            action: 1,
+            normalized: false,
+            head: Head::Deterministic { noise: 0.1 },
+        };
+        assert_eq!(layout.sizes(), vec![1, 1]);
+        let gaussian = PolicyLayout {
+            head: Head::SquashedGaussian,
+            ..layout.clone()
+        };
+        assert_ne!(layout.hash(), gaussian.hash());
+        let mut p = Policy::new(layout, vec![2.0, 0.0]).unwrap();
+        let (mean, log_std) = p.forward(&[0.5]);
+        assert_eq!((mean, log_std.len()), (&[1.0f32][..], 0));
+        let mut a = [0.0];
+        p.act(&[0.5], None, &mut a);
+        assert_eq!(a[0], 1.0f32.tanh());
+        let mut rng = Rng::new(3);
+        let draws: Vec<f32> = (0..2000)
+            .map(|_| {
+                p.act(&[0.5], Some(&mut rng), &mut a);
+                a[0]
+            })
+            .collect();
+        let mean = draws.iter().sum::<f32>() / draws.len() as f32;
+        let sd =
+            (draws.iter().map(|d| (d - mean).powi(2)).sum::<f32>() / draws.len() as f32).sqrt();
+        assert!(
+            (mean - 1.0f32.tanh()).abs() < 0.01 && (sd - 0.1).abs() < 0.01,
+            "{mean} {sd}"
+        );
+        p.act(&[100.0], Some(&mut rng), &mut a);
+        assert!(a[0] <= 1.0, "clamped");
     }
 }

@@ -282,7 +282,16 @@ fn paper_name(label: &str) -> (String, Option<RGBColor>) {
         "ebe_ac(0.2)" => ("EBE-AC(0.2)".into(), RGBColor(255, 127, 14)),
         "ebe_ac(multiple)" => ("EBE-AC(multiple epsilon)".into(), RGBColor(227, 119, 194)),
         "ebe_ac_diayn(0.2)" => ("EBE-AC(0.2)+DIAYN".into(), RGBColor(148, 103, 189)),
-        _ => return (label.to_string(), None),
+        // A method the paper has no figure colour for: its paper name, a palette colour.
+        _ => {
+            let name = common::method::Method::from_name(method).map(|m| m.spec().paper_name);
+            return (
+                name.map_or(label.to_string(), |n| {
+                    format!("{n}{}", &label[method.len()..])
+                }),
+                None,
+            );
+        }
     };
     let name = if wz0 && !name.contains("w_z") {
         format!("{name} w_z = 0")

@@ -155,7 +155,7 @@ fn series(rows: &[Row], columns: &[&str]) -> Vec<(f64, f64)> {
 /// w_z=0`, ...
 pub fn method_label(cfg: &Config) -> String {
     let mut label = cfg.algo.method.name().to_string();
-    if cfg.algo.method.is_ebe() {
+    if cfg.algo.method.spec().has_heuristic() {
         let eps = match &cfg.ebe.epsilon {
             Schedule::Constant(e) => format!("{e}"),
             Schedule::Stages(_) => "multiple".into(),

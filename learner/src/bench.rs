@@ -28,11 +28,7 @@ pub fn bench_update(cfg: &Config, steps: u32, warmup: u32) -> UpdateBench {
         state: 55,
         z: 5,
         action: 7,
-        skill: if cfg.algo.method.uses_skills() {
-            cfg.diayn.skill_dim
-        } else {
-            0
-        },
+        skill: cfg.algo.method.spec().skill_dim(cfg),
     };
     let mut learner = methods::build(cfg, dims, 0);
     let mut rng = Rng::new(1);

@@ -10,10 +10,6 @@ pub fn dims(cfg: &Config, spec: &env::EnvSpec) -> Dims {
         state: spec.state_dim,
         z: spec.z_dim,
         action: spec.action_dim,
-        skill: if cfg.algo.method.uses_skills() {
-            cfg.diayn.skill_dim
-        } else {
-            0
-        },
+        skill: cfg.algo.method.spec().skill_dim(cfg),
     }
 }

@@ -66,7 +66,7 @@ fn fmt(x: f64) -> String {
 /// The network a learner statistic of `method` belongs to (for error messages): EBE-AC
 /// names its two agents (`_s`, `_z`), the other methods have one.
 fn network_of(stat: &str, method: Method) -> String {
-    let (q, pi, w) = if !method.is_ebe() {
+    let (q, pi, w) = if !method.spec().has_heuristic() {
         ("", "", "")
     } else if stat.ends_with("_z") {
         (" Q_z", " pi_z", " w_z")
@@ -220,7 +220,7 @@ fn eval_columns(method: Method) -> Vec<&'static str> {
         "mean_return",
         "mean_length",
     ];
-    if method.is_ebe() {
+    if method.spec().has_heuristic() {
         header.extend(["success_rate_z", "mean_return_z", "mean_length_z"]);
     }
     header
@@ -779,7 +779,7 @@ impl Trainer {
             fmt(e.mean_return),
             fmt(e.mean_length),
         ];
-        if cfg.algo.method.is_ebe() {
+        if cfg.algo.method.spec().has_heuristic() {
             let z = evaluate_policy(
                 cfg,
                 self.policies(),

@@ -2,7 +2,7 @@
 //! per network instead of one per layer): the MLP, the tanh-Gaussian policy, the twin
 //! critic as one batched network, and the Gaussian skill discriminator.
 
-use common::policy::{PolicyLayout, LOG_STD_MAX, LOG_STD_MIN};
+use common::policy::{Head, PolicyLayout, LOG_STD_MAX, LOG_STD_MIN};
 use common::Rng;
 use tch::{Kind, Tensor};
 
@@ -127,6 +127,7 @@ impl GaussianPolicy {
             hidden: hidden.to_vec(),
             action: action_dim,
             normalized: false,
+            head: Head::SquashedGaussian,
         };
         Self {
             net: Mlp::new(&layout.sizes(), rng),
@@ -142,6 +143,7 @@ impl GaussianPolicy {
             hidden: s[1..s.len() - 1].iter().map(|&h| h as usize).collect(),
             action: self.action_dim as usize,
             normalized: false,
+            head: Head::SquashedGaussian,
         }
     }
 

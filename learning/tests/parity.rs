@@ -2,7 +2,7 @@
 //! exported weights, for every method's policy input shape.
 
 use common::config::{Config, Method};
-use common::policy::{Inputs, Policy};
+use common::policy::Policy;
 use common::Rng;
 use learning::batch::Dims;
 use learning::methods;
@@ -28,8 +28,8 @@ fn tch_and_pure_rust_forward_agree() {
     };
     let mut rng = Rng::new(11);
     for method in METHODS {
-        for inputs in Inputs::of(method) {
-            let skill = if method.uses_skills() { dims.skill } else { 0 };
+        for inputs in method.spec().policies {
+            let skill = if method.spec().skills { dims.skill } else { 0 };
             let n = inputs.size(dims.state, dims.z, skill);
             let net = GaussianPolicy::new(n, &[64, 64], dims.action, &mut rng);
             let weights = Vec::<f32>::try_from(&net.net.params.detach()).unwrap();
@@ -71,7 +71,7 @@ fn normalized_policies_agree_with_the_learner_on_raw_inputs() {
         cfg.algo.method = method;
         cfg.algo.normalize_observations = true;
         let mut learner = methods::build(&cfg, dims, 4);
-        let skill = if method.uses_skills() { dims.skill } else { 0 };
+        let skill = if method.spec().skills { dims.skill } else { 0 };
         let batch: Vec<common::Transition> = (0..64)
             .map(|_| {
                 let mut t = common::Transition::default();
@@ -88,7 +88,11 @@ fn normalized_policies_agree_with_the_learner_on_raw_inputs() {
             .collect();
         learner.update(&learning::batch::Batch::new(&batch, &dims, 0.99));
         let batch_mean = batch.iter().map(|t| t.state[3] as f64).sum::<f64>() / 64.0;
-        for (p, inputs) in learner.policies().into_iter().zip(Inputs::of(method)) {
+        for (p, inputs) in learner
+            .policies()
+            .into_iter()
+            .zip(method.spec().policies)
+        {
             assert!(p.layout.normalized);
             let n = inputs.size(dims.state, dims.z, skill);
             let mut rust = Policy::new(p.layout.clone(), p.weights.clone()).unwrap();
@@ -136,10 +140,10 @@ fn methods_export_the_policies_actors_expect() {
         cfg.algo.method = method;
         let learner = methods::build(&cfg, dims, 3);
         let exported = learner.policies();
-        let expected = Inputs::of(method);
+        let expected = method.spec().policies.to_vec();
         assert_eq!(exported.len(), expected.len(), "{method:?}");
         for (p, inputs) in exported.iter().zip(expected) {
-            let skill = if method.uses_skills() { dims.skill } else { 0 };
+            let skill = if method.spec().skills { dims.skill } else { 0 };
             assert_eq!(
                 p.layout.input,
                 inputs.size(dims.state, dims.z, skill),

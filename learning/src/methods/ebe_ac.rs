@@ -44,7 +44,7 @@ pub struct EbeAc {
 
 impl EbeAc {
     pub fn new(cfg: &Config, d: Dims, rng: &mut Rng) -> Self {
-        let with_skills = cfg.algo.method.uses_skills();
+        let with_skills = cfg.algo.method.spec().skills;
         let k = if with_skills { d.skill } else { 0 };
         let w_s = temperature(cfg, TemperatureSetting::Auto, d.action);
         let w_z = temperature(cfg, cfg.ebe.w_z, d.action);
@@ -411,7 +411,7 @@ mod tests {
             assert_eq!(e.policies().len(), 2, "pi_s and pi_z are broadcast");
             assert_eq!(
                 stats.iter().any(|(k, _)| *k == "disc_loss"),
-                method.uses_skills()
+                method.spec().skills
             );
         }
     }

@@ -128,7 +128,7 @@ impl Normalized {
     pub fn new(inner: Box<dyn Learner>, method: Method, d: Dims) -> Self {
         Self {
             inner,
-            inputs: Inputs::of(method),
+            inputs: method.spec().policies.to_vec(),
             skill: d.skill,
             s: RunningStats::new(d.state),
             z: RunningStats::new(d.z),

@@ -22,7 +22,7 @@ pub struct Sac {
 
 impl Sac {
     pub fn new(cfg: &Config, d: Dims, rng: &mut Rng) -> Self {
-        let with_z = cfg.algo.method.plain_policy_sees_z();
+        let with_z = cfg.algo.method.spec().policies[0].z;
         let x = d.state + if with_z { d.z } else { 0 };
         let w = temperature(cfg, TemperatureSetting::Auto, d.action);
         Self {
