@@ -25,6 +25,9 @@ pub enum Method {
     EbeAc,
     /// EBE-AC with DIAYN skills for both policies.
     EbeAcDiayn,
+    /// TD3 (Fujimoto et al. 2018): a deterministic policy, twin critics, target policy
+    /// smoothing, delayed policy updates; policy input s.
+    Td3,
 }
 
 /// What the system outside the learning core knows of a method.
@@ -149,6 +152,15 @@ pub const SPECS: &[MethodSpec] = &[
         policies: &[SK, SZK],
         skills: true,
         head: Head::SquashedGaussian,
+    },
+    MethodSpec {
+        method: Method::Td3,
+        name: "td3",
+        paper_name: "TD3",
+        policies: &[S],
+        skills: false,
+        // Exploration noise N(0, 0.1^2) on the action, as in the TD3 paper.
+        head: Head::Deterministic { noise: 0.1 },
     },
 ];
 

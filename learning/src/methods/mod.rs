@@ -5,6 +5,7 @@ pub mod diayn;
 pub mod ebe_ac;
 pub mod normalize;
 pub mod sac;
+pub mod td3;
 
 use crate::agent::SacAgent;
 use crate::batch::{Batch, Dims};
@@ -55,6 +56,7 @@ pub fn build(cfg: &Config, dims: Dims, seed: u64) -> Box<dyn Learner> {
         Method::Sac | Method::SacZ => Box::new(sac::Sac::new(cfg, dims, &mut rng)),
         Method::Diayn | Method::DiaynZ => Box::new(diayn::Diayn::new(cfg, dims, &mut rng)),
         Method::EbeAc | Method::EbeAcDiayn => Box::new(ebe_ac::EbeAc::new(cfg, dims, &mut rng)),
+        Method::Td3 => Box::new(td3::Td3::new(cfg, dims, &mut rng)),
     };
     if cfg.algo.normalize_observations {
         Box::new(normalize::Normalized::new(method, cfg.algo.method, dims))
