@@ -5,8 +5,9 @@
 
 Needs only `torch` (the safetensors format is read here: 8 bytes of header length, a
 JSON header, the raw data). Each policy is an `nn.Sequential` of Linear and ReLU layers
-whose last layer gives the Gaussian's mean and log-std; the action is tanh(mean) when
-acting deterministically. Runs every policy on the file's `check.inputs` and prints one
+whose last layer gives the Gaussian's mean and log-std (head `squashed_gaussian`: SAC,
+DIAYN, EBE-AC) or the action before its tanh alone (head `deterministic`: TD3); the
+action is tanh(mean) when acting deterministically. Runs every policy on the file's `check.inputs` and prints one
 JSON line: the largest difference from the `check.mean_actions` that the exporter's own
 (pure Rust) policy computed.
 """
@@ -41,7 +42,9 @@ class Policy(nn.Module):
         super().__init__()
         hidden = [int(h) for h in meta[f"{name}.hidden_sizes"].split(",") if h]
         self.action = int(meta["action_size"])
-        sizes = [int(meta[f"{name}.input_size"])] + hidden + [2 * self.action]
+        self.gaussian = meta.get("head", "squashed_gaussian") == "squashed_gaussian"
+        outputs = 2 * self.action if self.gaussian else self.action
+        sizes = [int(meta[f"{name}.input_size"])] + hidden + [outputs]
         layers = []
         for i, (n_in, n_out) in enumerate(zip(sizes, sizes[1:])):
             layers.append(nn.Linear(n_in, n_out))
@@ -61,15 +64,20 @@ class Policy(nn.Module):
         self.log_std_min, self.log_std_max = (float(v) for v in meta["log_std_clamp"].split(","))
 
     def forward(self, x):
-        """Mean and clamped log-std of the pre-squash Gaussian."""
+        """Mean and clamped log-std of the pre-squash Gaussian (log-std None for a
+        deterministic head)."""
         if self.normalized:
             x = ((x - self.obs_mean) * self.obs_inv_std).clamp(-self.clip, self.clip)
+        if not self.gaussian:
+            return self.net(x), None
         mean, log_std = self.net(x).split(self.action, dim=-1)
         return mean, log_std.clamp(self.log_std_min, self.log_std_max)
 
     def act(self, x, deterministic=True):
+        """The deterministic action tanh(mean); sampled, a Gaussian's draw (a
+        deterministic head's exploration noise is the trainer's business)."""
         mean, log_std = self(x)
-        if deterministic:
+        if deterministic or log_std is None:
             return torch.tanh(mean)
         return torch.tanh(mean + log_std.exp() * torch.randn_like(mean))
 

@@ -115,9 +115,9 @@ fn metadata(cfg: &Config) -> HashMap<String, String> {
     let spec = env::spec(cfg.run.task, &cfg.env);
     let method = cfg.algo.method.spec();
     let skill = method.skill_dim(cfg);
-    let output = match method.head {
-        Head::SquashedGaussian => "mean (action_size) then log_std (action_size); action = tanh(mean) deterministic, tanh(mean + exp(log_std) * N(0, 1)) sampled".to_string(),
-        Head::Deterministic { noise } => format!("mean (action_size); action = tanh(mean) deterministic, clamp(tanh(mean) + {noise} * N(0, 1), -1, 1) sampled"),
+    let (head, output) = match method.head {
+        Head::SquashedGaussian => ("squashed_gaussian", "mean (action_size) then log_std (action_size); action = tanh(mean) deterministic, tanh(mean + exp(log_std) * N(0, 1)) sampled".to_string()),
+        Head::Deterministic { noise } => ("deterministic", format!("mean (action_size); action = tanh(mean) deterministic, clamp(tanh(mean) + {noise} * N(0, 1), -1, 1) sampled")),
     };
     [
         ("format", "ebe-ac policies, layout version 1".to_string()),
@@ -129,6 +129,7 @@ fn metadata(cfg: &Config) -> HashMap<String, String> {
         ("skill_size", skill.to_string()),
         ("action_size", spec.action_dim.to_string()),
         ("activation", "relu".to_string()),
+        ("head", head.to_string()),
         ("output", output),
         ("log_std_clamp", format!("{LOG_STD_MIN},{LOG_STD_MAX}")),
         (
