@@ -72,7 +72,7 @@ impl Agent {
     pub fn new(cfg: &Config, spec: &EnvSpec) -> Self {
         let method = cfg.algo.method.spec();
         let inputs = method.policies.to_vec();
-        let skill_dim = method.skill_dim(cfg);
+        let skill_dim = cfg.skill_dim();
         let input_sizes = inputs
             .iter()
             .map(|i| i.size(spec.state_dim, spec.z_dim, skill_dim))

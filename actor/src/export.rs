@@ -114,7 +114,7 @@ fn is_export(path: &Path) -> bool {
 fn metadata(cfg: &Config) -> HashMap<String, String> {
     let spec = env::spec(cfg.run.task, &cfg.env);
     let method = cfg.algo.method.spec();
-    let skill = method.skill_dim(cfg);
+    let skill = cfg.skill_dim();
     let (head, output) = match method.head {
         Head::SquashedGaussian => ("squashed_gaussian", "mean (action_size) then log_std (action_size); action = tanh(mean) deterministic, tanh(mean + exp(log_std) * N(0, 1)) sampled".to_string()),
         Head::Deterministic { noise } => ("deterministic", format!("mean (action_size); action = tanh(mean) deterministic, clamp(tanh(mean) + {noise} * N(0, 1), -1, 1) sampled")),

@@ -51,8 +51,7 @@ impl From<&EpisodeMsg> for EpisodeSummary {
 
 /// The layouts of the policies `cfg`'s method acts with on `spec`.
 pub fn layouts(cfg: &Config, spec: &env::EnvSpec) -> Vec<PolicyLayout> {
-    let method = cfg.algo.method.spec();
-    method.layouts(cfg, spec.state_dim, spec.z_dim, spec.action_dim)
+    cfg.policy_layouts(spec.state_dim, spec.z_dim, spec.action_dim)
 }
 
 /// Splits a weights message into the policies of `layouts`, checking the layout hashes.

@@ -4,6 +4,7 @@
 //! Every section rejects unknown keys. Errors name the file (or the `--set` flag), the
 //! key and what was expected; binaries turn them into exit code 2 (see [`crate::cli`]).
 
+use crate::policy::PolicyLayout;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -170,6 +171,34 @@ impl Default for EnvConfig {
 }
 
 pub use crate::method::Method;
+
+impl Config {
+    /// The size of the skill its episodes carry: `diayn.skill_dim` for a method with
+    /// skills, else 0.
+    pub fn skill_dim(&self) -> usize {
+        if self.algo.method.spec().skills {
+            self.diayn.skill_dim
+        } else {
+            0
+        }
+    }
+
+    /// The layouts of its method's acting policies, the deployed one first, for a task of
+    /// `state`, `z` and `action` sizes.
+    pub fn policy_layouts(&self, state: usize, z: usize, action: usize) -> Vec<PolicyLayout> {
+        let spec = self.algo.method.spec();
+        spec.policies
+            .iter()
+            .map(|i| PolicyLayout {
+                input: i.size(state, z, self.skill_dim()),
+                hidden: self.network.actor_hidden.clone(),
+                action,
+                normalized: self.algo.normalize_observations,
+                head: spec.head,
+            })
+            .collect()
+    }
+}
 
 /// The SAC core shared by every method (Table 1 of the paper).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

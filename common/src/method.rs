@@ -4,8 +4,7 @@
 //! one registry entry there); everything else asks the spec and never matches on the
 //! method (`docs/extending.md`).
 
-use crate::config::Config;
-use crate::policy::{Head, Inputs, PolicyLayout};
+use crate::policy::{Head, Inputs};
 use serde::{Deserialize, Serialize};
 
 /// The learning methods (`docs/algorithms.md`).
@@ -52,37 +51,6 @@ impl MethodSpec {
     /// Whether the method has EBE-AC's heuristic policy pi_z besides the deployed one.
     pub fn has_heuristic(&self) -> bool {
         self.policies.len() > 1
-    }
-
-    /// The size of the skill its episodes carry under `cfg` (0 without skills).
-    pub fn skill_dim(&self, cfg: &Config) -> usize {
-        if self.skills {
-            cfg.diayn.skill_dim
-        } else {
-            0
-        }
-    }
-
-    /// The layouts of its acting policies under `cfg`, for a task of `state`, `z` and
-    /// `action` sizes, the deployed one first.
-    pub fn layouts(
-        &self,
-        cfg: &Config,
-        state: usize,
-        z: usize,
-        action: usize,
-    ) -> Vec<PolicyLayout> {
-        let skill = self.skill_dim(cfg);
-        self.policies
-            .iter()
-            .map(|i| PolicyLayout {
-                input: i.size(state, z, skill),
-                hidden: cfg.network.actor_hidden.clone(),
-                action,
-                normalized: cfg.algo.normalize_observations,
-                head: self.head,
-            })
-            .collect()
     }
 }
 

@@ -28,7 +28,7 @@ pub fn bench_update(cfg: &Config, steps: u32, warmup: u32) -> UpdateBench {
         state: 55,
         z: 5,
         action: 7,
-        skill: cfg.algo.method.spec().skill_dim(cfg),
+        skill: cfg.skill_dim(),
     };
     let mut learner = methods::build(cfg, dims, 0);
     let mut rng = Rng::new(1);

@@ -10,6 +10,6 @@ pub fn dims(cfg: &Config, spec: &env::EnvSpec) -> Dims {
         state: spec.state_dim,
         z: spec.z_dim,
         action: spec.action_dim,
-        skill: cfg.algo.method.spec().skill_dim(cfg),
+        skill: cfg.skill_dim(),
     }
 }

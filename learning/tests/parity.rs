@@ -88,11 +88,7 @@ fn normalized_policies_agree_with_the_learner_on_raw_inputs() {
             .collect();
         learner.update(&learning::batch::Batch::new(&batch, &dims, 0.99));
         let batch_mean = batch.iter().map(|t| t.state[3] as f64).sum::<f64>() / 64.0;
-        for (p, inputs) in learner
-            .policies()
-            .into_iter()
-            .zip(method.spec().policies)
-        {
+        for (p, inputs) in learner.policies().into_iter().zip(method.spec().policies) {
             assert!(p.layout.normalized);
             let n = inputs.size(dims.state, dims.z, skill);
             let mut rust = Policy::new(p.layout.clone(), p.weights.clone()).unwrap();

@@ -48,10 +48,9 @@ pub struct Td3 {
 
 impl Td3 {
     pub fn new(cfg: &Config, d: Dims, rng: &mut Rng) -> Self {
-        let spec = cfg.algo.method.spec();
         let layout = PolicyLayout {
             normalized: false,
-            ..spec.layouts(cfg, d.state, d.z, d.action).remove(0)
+            ..cfg.policy_layouts(d.state, d.z, d.action).remove(0)
         };
         let actor = Mlp::new(&layout.sizes(), rng);
         let critic = TwinCritic::new(d.state + d.action, &cfg.network.critic_hidden, rng);
