@@ -122,7 +122,9 @@ pub fn run(cli: Cli) -> ExitCode {
                 window,
                 x,
             } => {
-                for f in crate::plot::runs(&runs, &out, window.max(1), x)? {
+                let mut files = crate::plot::runs(&runs, &out, window.max(1), x)?;
+                files.extend(crate::mechanism::chart_of(&runs, &out, window.max(1))?);
+                for f in files {
                     println!("{}", f.display());
                 }
             }

@@ -59,7 +59,7 @@ impl XAxis {
 
 /// One curve per config: at each grid point the mean over the runs that reach it and the
 /// band of +- one standard deviation (lower, upper) around it.
-struct Curve {
+pub(crate) struct Curve {
     x: Vec<f64>,
     mean: Vec<f64>,
     band: Vec<(f64, f64)>,
@@ -67,8 +67,8 @@ struct Curve {
 
 /// The values a series can take, to which its band is clipped: a rate's band stays in
 /// [0, 1] (mean +- std of three seeds at 0 and 0.24 would reach below 0).
-type Bounds = Option<(f64, f64)>;
-const RATE: Bounds = Some((0.0, 1.0));
+pub(crate) type Bounds = Option<(f64, f64)>;
+pub(crate) const RATE: Bounds = Some((0.0, 1.0));
 
 /// mean +- std, clipped to `bounds`.
 fn band(mean: f64, std: f64, bounds: Bounds) -> (f64, f64) {
@@ -80,7 +80,7 @@ fn band(mean: f64, std: f64, bounds: Bounds) -> (f64, f64) {
 const GRID: usize = 300;
 
 /// The trailing moving average of `v` over `window` values.
-fn smooth(v: &[(f64, f64)], window: usize) -> Vec<(f64, f64)> {
+pub(crate) fn smooth(v: &[(f64, f64)], window: usize) -> Vec<(f64, f64)> {
     let mut out = Vec::with_capacity(v.len());
     let mut sum = 0.0;
     for i in 0..v.len() {
@@ -94,11 +94,11 @@ fn smooth(v: &[(f64, f64)], window: usize) -> Vec<(f64, f64)> {
 }
 
 /// What one panel shows of a run: `(x, value)`.
-type Extract<'a> = &'a dyn Fn(&RunData) -> Vec<(f64, f64)>;
+pub(crate) type Extract<'a> = &'a dyn Fn(&RunData) -> Vec<(f64, f64)>;
 
 /// The curve of each group: every run's series (from `extract`, against env steps or
 /// episodes), averaged by [`average`].
-fn curves(groups: &[Group], x: XAxis, extract: Extract, bounds: Bounds) -> Vec<Curve> {
+pub(crate) fn curves(groups: &[Group], x: XAxis, extract: Extract, bounds: Bounds) -> Vec<Curve> {
     let mut out = Vec::new();
     for g in groups {
         let runs: Vec<Vec<(f64, f64)>> = g
@@ -167,7 +167,10 @@ fn short(v: f64) -> String {
 }
 
 /// A horizontal line across a panel, with its label (Fig. 9's reward ranges).
-type Mark = (f64, &'static str);
+pub(crate) type Mark = (f64, &'static str);
+
+/// One panel of a chart: its title, a curve per group, its marks.
+pub(crate) type Panel<'a> = (&'a str, Vec<Curve>, &'a [Mark]);
 
 /// The paper's Pick-and-Drag reward ranges (Fig. 9).
 const DRAG_RANGES: &[Mark] = &[
@@ -306,7 +309,7 @@ fn paper_name(label: &str) -> (String, Option<RGBColor>) {
 
 /// Each group's colour: its method's (`paper_name`) where that is one of the paper's and
 /// no other group has it, else one from the palette.
-fn colours(groups: &[Group]) -> Vec<RGBAColor> {
+pub(crate) fn colours(groups: &[Group]) -> Vec<RGBAColor> {
     let fixed: Vec<Option<RGBColor>> = groups.iter().map(|g| paper_name(&g.label).1).collect();
     fixed
         .iter()
@@ -342,7 +345,7 @@ fn legend(
 
 /// The legend entry of each group: its label, how many runs, and where they end if not
 /// all at the same point.
-fn labels(groups: &[Group], x: XAxis) -> Vec<String> {
+pub(crate) fn labels(groups: &[Group], x: XAxis) -> Vec<String> {
     groups
         .iter()
         .map(|g| {
@@ -375,13 +378,13 @@ fn labels(groups: &[Group], x: XAxis) -> Vec<String> {
 }
 
 /// A chart of `panels` side by side (title, curves) over the `labels` of their curves.
-fn chart(
+pub(crate) fn chart(
     path: &Path,
     width: u32,
     title: &str,
     x: XAxis,
     (labels, colours): (&[String], &[RGBAColor]),
-    panels: &[(&str, Vec<Curve>, &[Mark])],
+    panels: &[Panel],
 ) -> anyhow::Result<()> {
     let height = 500 + legend_height(labels.len());
     let root = BitMapBackend::new(path, (width, height)).into_drawing_area();

@@ -42,6 +42,16 @@ struct Job {
     state: State,
 }
 
+impl Job {
+    /// `<run dir>.log`, the job's output (appended to): the run directory's whole name
+    /// and `.log`, whatever dots the name has (`cartesian-expert-0.05-...`).
+    fn log(&self) -> PathBuf {
+        let mut name = self.dir.clone().into_os_string();
+        name.push(".log");
+        PathBuf::from(name)
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum State {
     New,
@@ -177,7 +187,7 @@ fn start(job: &Job) -> anyhow::Result<Process> {
         }
     }
     cmd.env("NO_COLOR", "1");
-    let log = job.dir.with_extension("log");
+    let log = job.log();
     Process::start(cmd, &log, &log)
 }
 
@@ -289,7 +299,7 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<PathBuf> {
                     eprintln!(
                         "[sweep] FAILED {} ({status}); see {}",
                         jobs[i].dir.display(),
-                        jobs[i].dir.with_extension("log").display()
+                        jobs[i].log().display()
                     );
                     failed.push(i);
                 }
@@ -521,6 +531,7 @@ fn report(
             out.to_path_buf()
         };
         crate::plot::runs(&dirs, &charts, 20, crate::plot::XAxis::EnvSteps)?;
+        crate::mechanism::chart_of(&dirs, &charts, 20)?;
     }
     Ok(md_path)
 }
@@ -554,4 +565,31 @@ fn tasks_len(jobs: &[Job]) -> usize {
     t.sort();
     t.dedup();
     t.len()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_job_log_keeps_the_dots_of_its_run_name() {
+        // Issue: `with_extension` cut `cartesian-expert-0.05-...-s4` at its dot, and every
+        // job of that regime appended to one `cartesian-expert-0.log`.
+        let job = |name: &str| Job {
+            label: name.into(),
+            seed: 4,
+            config: PathBuf::from("c.toml"),
+            sets: Vec::new(),
+            dir: PathBuf::from("runs/x").join(name),
+            resolved: Config::default(),
+            state: State::New,
+        };
+        let a = job("cartesian-expert-0.05-pick-and-lift-sac-s4").log();
+        let b = job("cartesian-expert-0.05-pick-and-lift-sac_z-s4").log();
+        assert_eq!(
+            a,
+            PathBuf::from("runs/x/cartesian-expert-0.05-pick-and-lift-sac-s4.log")
+        );
+        assert_ne!(a, b);
+    }
 }

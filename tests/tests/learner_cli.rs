@@ -74,6 +74,10 @@ fn train_local_then_eval_the_checkpoint() {
         assert_eq!(&bytes[1..4], b"PNG");
         assert!(bytes.len() > 10_000, "{f} has content");
     }
+    assert!(
+        !plots.join("mechanism.png").exists(),
+        "SAC has no pi_z: no mechanism chart"
+    );
 
     // The same run id again: refused, and the first run's files are untouched.
     let before = std::fs::read(dir.join("episodes.csv")).unwrap();
