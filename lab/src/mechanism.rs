@@ -93,26 +93,31 @@ pub fn chart_of(dirs: &[PathBuf], out: &Path, window: usize) -> anyhow::Result<O
     let panels: Vec<Panel> = vec![
         (
             "pi_z's share of steps, per 10k env steps",
+            "share of the policy's steps",
             curves(&ebe, x, &heuristic_share, RATE),
             &[],
         ),
         (
             "evaluation success of pi_s (deployed)",
+            "success rate",
             curves(&ebe, x, &eval("success_rate"), RATE),
             &[],
         ),
         (
             "evaluation success of pi_z",
+            "success rate",
             curves(&ebe, x, &eval("success_rate_z"), RATE),
             &[],
         ),
         (
             "information bonus i(s, a) per update",
+            "mean over the batch, nats",
             curves(&ebe, x, &|r: &RunData| update_series(r, "mi", window), None),
             &[],
         ),
         (
             "pi_z's temperature w_z",
+            "w_z",
             curves(
                 &ebe,
                 x,
@@ -123,6 +128,7 @@ pub fn chart_of(dirs: &[PathBuf], out: &Path, window: usize) -> anyhow::Result<O
         ),
         (
             "closest approach, pi_s-led episodes, m",
+            "least distance per episode, m",
             curves(
                 &ebe,
                 x,
@@ -133,6 +139,7 @@ pub fn chart_of(dirs: &[PathBuf], out: &Path, window: usize) -> anyhow::Result<O
         ),
         (
             "closest approach, pi_z-led episodes, m",
+            "least distance per episode, m",
             curves(
                 &ebe,
                 x,

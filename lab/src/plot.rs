@@ -63,7 +63,14 @@ pub(crate) struct Curve {
     x: Vec<f64>,
     mean: Vec<f64>,
     band: Vec<(f64, f64)>,
+    /// Each run's own values on the grid (where it reaches), drawn thin beside the mean
+    /// when there are few ([`MAX_SEED_LINES`]): a band over one failing seed of three
+    /// would hide it.
+    seeds: Vec<Vec<(f64, f64)>>,
 }
+
+/// Runs per curve up to which each run is drawn as a thin line too.
+const MAX_SEED_LINES: usize = 5;
 
 /// The values a series can take, to which its band is clipped: a rate's band stays in
 /// [0, 1] (mean +- std of three seeds at 0 and 0.24 would reach below 0).
@@ -136,14 +143,18 @@ fn average(runs: &[Vec<(f64, f64)>], bounds: Bounds) -> Curve {
         x: Vec::new(),
         mean: Vec::new(),
         band: Vec::new(),
+        seeds: vec![Vec::new(); runs.len()],
     };
     for k in 0..=GRID {
         let at = end * k as f64 / GRID as f64;
-        let vals: Vec<f64> = runs
-            .iter()
-            .filter(|s| s[0].0 <= at && at < s[s.len() - 1].0 + step)
-            .map(|s| s[s.partition_point(|p| p.0 <= at) - 1].1)
-            .collect();
+        let mut vals = Vec::with_capacity(runs.len());
+        for (s, line) in runs.iter().zip(&mut c.seeds) {
+            if s[0].0 <= at && at < s[s.len() - 1].0 + step {
+                let v = s[s.partition_point(|p| p.0 <= at) - 1].1;
+                vals.push(v);
+                line.push((at, v));
+            }
+        }
         if vals.is_empty() {
             continue;
         }
@@ -153,6 +164,73 @@ fn average(runs: &[Vec<(f64, f64)>], bounds: Bounds) -> Curve {
         c.band.push(band(m, sd, bounds));
     }
     c
+}
+
+/// The y-range of a panel: that of the bands and the per-seed lines, but with a few
+/// outlying values (one seed's -800 among returns near -100) left out: a side is cut at
+/// the 1st (99th) percentile of every value drawn when what lies beyond is more than twice
+/// the span between the two and the middle half of the values is not one value (a sparse
+/// signal, mostly 0 with rare spikes, keeps its spikes). (0, 1) for a panel without data or all zeros.
+fn y_range(curves: &[Curve]) -> (f64, f64) {
+    let mut v: Vec<f64> = curves
+        .iter()
+        .flat_map(|c| {
+            let band = c.band.iter().flat_map(|b| [b.0, b.1]);
+            band.chain(c.seeds.iter().flatten().map(|p| p.1))
+        })
+        .filter(|v| v.is_finite())
+        .collect();
+    if v.is_empty() {
+        return (0.0, 1.0);
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    let (p1, p99) = (at(0.01), at(0.99));
+    let (min, max) = (v[0], v[v.len() - 1]);
+    let span = p99 - p1;
+    // A signal whose middle half is one value (mostly 0, rare spikes) keeps its spikes.
+    let central = at(0.75) > at(0.25);
+    let lo = if central && p1 - min > 2.0 * span {
+        p1
+    } else {
+        min
+    };
+    let hi = if central && max - p99 > 2.0 * span {
+        p99
+    } else {
+        max
+    };
+    match (lo, hi) {
+        (lo, hi) if hi > lo => (lo, hi),
+        (0.0, _) => (0.0, 1.0),
+        (lo, hi) => (lo - 0.5 * lo.abs(), hi + 0.5 * hi.abs()),
+    }
+}
+
+#[cfg(test)]
+mod y_range_tests {
+    use super::*;
+
+    fn curve(values: &[f64]) -> Curve {
+        Curve {
+            x: (0..values.len()).map(|i| i as f64).collect(),
+            mean: values.to_vec(),
+            band: values.iter().map(|&v| (v, v)).collect(),
+            seeds: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn an_outlier_does_not_stretch_the_axis_but_sparse_spikes_and_zeros_keep_theirs() {
+        let mut returns: Vec<f64> = (0..300).map(|i| -100.0 + (i % 20) as f64).collect();
+        returns[7] = -800.0;
+        let (lo, hi) = y_range(&[curve(&returns)]);
+        assert!(lo > -120.0 && hi >= -81.0, "{lo} {hi}");
+        let mut grasps = vec![0.0; 300];
+        grasps[50] = 0.4;
+        assert_eq!(y_range(&[curve(&grasps)]), (0.0, 0.4));
+        assert_eq!(y_range(&[curve(&[0.0; 10])]), (0.0, 1.0));
+    }
 }
 
 /// 1.2M, 350k, 900.
@@ -169,8 +247,9 @@ fn short(v: f64) -> String {
 /// A horizontal line across a panel, with its label (Fig. 9's reward ranges).
 pub(crate) type Mark = (f64, &'static str);
 
-/// One panel of a chart: its title, a curve per group, its marks.
-pub(crate) type Panel<'a> = (&'a str, Vec<Curve>, &'a [Mark]);
+/// One panel of a chart: its title, its y-axis (what is counted, in which unit), a curve
+/// per group, its marks.
+pub(crate) type Panel<'a> = (&'a str, &'a str, Vec<Curve>, &'a [Mark]);
 
 /// The paper's Pick-and-Drag reward ranges (Fig. 9).
 const DRAG_RANGES: &[Mark] = &[
@@ -193,26 +272,14 @@ fn shared_x_end<'a>(panels: impl IntoIterator<Item = &'a [Curve]>) -> f64 {
 #[allow(clippy::too_many_arguments)]
 fn panel(
     area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
-    title: &str,
+    (title, y_desc): (&str, &str),
     x_axis: XAxis,
     x_max: f64,
     curves: &[Curve],
     colours: &[RGBAColor],
     marks: &[Mark],
 ) -> anyhow::Result<()> {
-    let lo = curves
-        .iter()
-        .flat_map(|c| c.band.iter().map(|b| b.0))
-        .fold(f64::INFINITY, f64::min);
-    let hi = curves
-        .iter()
-        .flat_map(|c| c.band.iter().map(|b| b.1))
-        .fold(f64::NEG_INFINITY, f64::max);
-    let (lo, hi) = if lo.is_finite() && hi > lo {
-        (lo, hi)
-    } else {
-        (0.0, 1.0)
-    };
+    let (lo, hi) = y_range(curves);
     let (lo, hi) = marks
         .iter()
         .fold((lo, hi), |(lo, hi), m| (lo.min(m.0), hi.max(m.0)));
@@ -221,11 +288,12 @@ fn panel(
         .caption(title, ("sans-serif", 20))
         .margin(12)
         .x_label_area_size(40)
-        .y_label_area_size(65)
+        .y_label_area_size(80)
         .build_cartesian_2d(0.0..x_max, (lo - pad)..(hi + pad))?;
     chart
         .configure_mesh()
         .x_desc(x_axis.name())
+        .y_desc(y_desc)
         .x_label_formatter(&|v| short(*v))
         .label_style(("sans-serif", 14))
         .draw()?;
@@ -237,6 +305,14 @@ fn panel(
         )))?;
     }
     for (c, &color) in curves.iter().zip(colours) {
+        if (2..=MAX_SEED_LINES).contains(&c.seeds.len()) {
+            for line in &c.seeds {
+                chart.draw_series(LineSeries::new(
+                    line.iter().map(|&(x, y)| (x, y.clamp(lo - pad, hi + pad))),
+                    color.mix(0.45).stroke_width(1),
+                ))?;
+            }
+        }
         if c.band.iter().any(|(lo, hi)| hi > lo) {
             let band: Vec<(f64, f64)> = (0..c.x.len())
                 .map(|k| (c.x[k], c.band[k].1))
@@ -389,16 +465,37 @@ pub(crate) fn chart(
     let height = 500 + legend_height(labels.len());
     let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
     root.fill(&WHITE)?;
-    let root = root.titled(title, ("sans-serif", 22))?;
+    let root = root.titled(title, ("sans-serif", 20))?;
     let (plots, key) = root.split_vertically(height - 30 - legend_height(labels.len()));
     let parts = plots.split_evenly((1, panels.len()));
-    let x_max = shared_x_end(panels.iter().map(|p| p.1.as_slice()));
-    for ((name, curves, marks), area) in panels.iter().zip(parts.iter()) {
-        panel(area, name, x, x_max, curves, colours, marks)?;
+    let x_max = shared_x_end(panels.iter().map(|p| p.2.as_slice()));
+    for ((name, y, curves, marks), area) in panels.iter().zip(parts.iter()) {
+        panel(area, (name, y), x, x_max, curves, colours, marks)?;
     }
     legend(&key, labels, colours)?;
     root.present()?;
     Ok(())
+}
+
+/// What every run of the chart shares of the regime, for its title: the action space and
+/// the share of expert-started training episodes (empty where they differ).
+fn setting(groups: &[Group]) -> String {
+    let runs: Vec<&RunData> = groups.iter().flat_map(|g| &g.runs).collect();
+    let same = |f: &dyn Fn(&RunData) -> String| {
+        let first = f(runs[0]);
+        runs.iter().all(|r| f(r) == first).then_some(first)
+    };
+    let space = same(&|r| format!("{:?} actions", r.cfg.env.action_space));
+    let share = same(&|r| match &r.cfg.curriculum.expert_start_share {
+        common::config::Schedule::Constant(0.0) => "no expert starts".to_string(),
+        common::config::Schedule::Constant(s) => format!("{} % expert starts", s * 100.0),
+        _ => "scheduled expert starts".to_string(),
+    });
+    let parts: Vec<String> = [space, share].into_iter().flatten().collect();
+    match parts.is_empty() {
+        true => String::new(),
+        false => format!("{}; ", parts.join(", ")),
+    }
 }
 
 /// Charts of runs like the paper's Figures 2, 6 and 7, against env steps (or episodes):
@@ -424,7 +521,8 @@ pub fn runs(
         |cols: &'static [&'static str]| move |r: &RunData| smooth(&r.episode_series(cols), window);
     let eval = |r: &RunData| r.eval_series("success_rate");
     let band = format!(
-        "mean +- std over seeds; training values: the policy's own episodes (no expert start), moving average over {window}"
+        "{}mean +- std over seeds, thin: each seed; training: the policy's own episodes, moving average of {window}",
+        setting(&groups)
     );
     // Every panel has a curve for every group (empty if a run lacks the column), so the
     // colours and the legend agree.
@@ -445,16 +543,19 @@ pub fn runs(
         &[
             (
                 "evaluation success (deterministic)",
+                "success rate (of the evaluation episodes)",
                 curves(&groups, x, &eval, RATE),
                 &[],
             ),
             (
                 "training success (the policy's own episodes)",
+                "success rate (per episode)",
                 curves(&groups, x, &episodes(&["success"]), RATE),
                 &[],
             ),
             (
                 "episode return (the paper's reward)",
+                "return per episode",
                 curves(&groups, x, &episodes(&["paper_return", "return"]), None),
                 ranges,
             ),
@@ -470,21 +571,25 @@ pub fn runs(
         &[
             (
                 "episode length",
+                "env steps per episode",
                 curves(&groups, x, &episodes(&["length"]), None),
                 &[],
             ),
             (
                 "reaching",
+                "r_reaching summed per episode",
                 curves(&groups, x, &episodes(&["reaching"]), None),
                 &[],
             ),
             (
                 "grasping",
+                "r_grasping summed per episode",
                 curves(&groups, x, &episodes(&["grasping"]), None),
                 &[],
             ),
             (
                 "moving (to the target)",
+                "r_moving summed per episode",
                 curves(
                     &groups,
                     x,
@@ -495,6 +600,7 @@ pub fn runs(
             ),
             (
                 "closest approach to the object, m",
+                "least distance per episode, m",
                 curves(&groups, x, &episodes(&["closest_distance"]), None),
                 &[],
             ),
