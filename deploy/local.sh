@@ -26,4 +26,4 @@ set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 case ${1:-} in -h|--help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;; esac
 "$root/deploy/bootstrap.sh"
-exec "$root/target/release/lab" launch --project "$root" "$@"
+exec "${CARGO_TARGET_DIR:-$root/target}/release/lab" launch --project "$root" "$@"
