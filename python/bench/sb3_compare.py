@@ -6,9 +6,9 @@ towards -|A|, 50 gradient steps at every episode end, the same random warm-up), 
 each, the sides interleaved seed by seed on the same machine. Per run: the final policy's
 deterministic return (and success) on the same 50 held-out episodes (reset from seeds
 10^6 + 1000 seed + i, played by this script for both sides: ours through `learner export`
-and ebe_ac.load_policy), the periodic evaluations (every 10 episodes, 10 episodes, each side
-its own), the wall time of training. Writes <out>/runs.csv, <out>/eval_curves.csv and
-<out>/<task>.png.
+and ebe_ac.load_policy), the periodic evaluations (every 10 episodes, on the same 10
+episodes for both sides: those our learner evaluates on), the wall time of training.
+Writes <out>/runs.csv, <out>/eval_curves.csv and <out>/<task>.png.
 
     py=/root/.cache/ebe-ac/torch-full-2.13.0/bin/python   # torch + stable-baselines3 + the ebe_ac wheel
     $py python/bench/sb3_compare.py --task pendulum --seeds 4,5,6 --steps 20000
@@ -55,12 +55,13 @@ def play(env, act, seeds):
 
 
 class Evaluations(BaseCallback):
-    """SB3's periodic evaluations, as ours: every 10 episodes, 10 deterministic episodes."""
+    """SB3's periodic evaluations, as ours: every 10 episodes, 10 deterministic episodes,
+    the very episodes our learner evaluates on (`ebe_ac._native.eval_seed`)."""
 
     def __init__(self, task_id, seed):
         super().__init__()
         self.env = gym.make(task_id).unwrapped
-        self.seeds = [2_000_000 + 1000 * seed + i for i in range(10)]
+        self.seeds = [ebe_ac._native.eval_seed(seed, i) for i in range(10)]
         self.episodes, self.points = 0, []
 
     def _on_step(self):

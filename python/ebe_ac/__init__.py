@@ -21,4 +21,7 @@ register(id="ebe_ac/PickAndLift-v0", entry_point="ebe_ac.envs:Ur3Env",
          kwargs={"task": "pick-and-lift"})
 register(id="ebe_ac/PickAndDrag-v0", entry_point="ebe_ac.envs:Ur3Env",
          kwargs={"task": "pick-and-drag"})
-register(id="ebe_ac/Pendulum-v0", entry_point="ebe_ac.envs:PendulumEnv")
+# 200 steps, as Gymnasium's Pendulum-v1 and configs/pendulum/ (the env section's default,
+# 100, is the UR3 tasks' step limit).
+register(id="ebe_ac/Pendulum-v0", entry_point="ebe_ac.envs:PendulumEnv",
+         kwargs={"max_steps": 200})

@@ -158,6 +158,14 @@ impl Env {
     }
 }
 
+/// The reset seed of evaluation episode `index` of a run with master seed `master`: the
+/// episodes `learner` evaluates on (`eval.csv`), so that a Python learner can be evaluated
+/// on the same ones.
+#[pyfunction]
+fn eval_seed(master: u64, index: u64) -> u64 {
+    common::seeds::eval_seed(master, index)
+}
+
 /// The tasks' names, as `Env` takes them.
 #[pyfunction]
 fn tasks() -> Vec<&'static str> {
@@ -170,5 +178,6 @@ fn tasks() -> Vec<&'static str> {
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Env>()?;
     m.add_function(wrap_pyfunction!(tasks, m)?)?;
+    m.add_function(wrap_pyfunction!(eval_seed, m)?)?;
     Ok(())
 }
