@@ -28,30 +28,7 @@ pub enum Command {
     /// Train configs x seeds as `train-local` jobs, up to --jobs at a time; skip finished
     /// runs, resume stopped ones; then evaluate each run on held-out episodes and write
     /// results.md, results.csv and the charts into --out. Running it again goes on.
-    Sweep {
-        /// A config file (repeat for several); each run is <out>/<dir>-<name>-s<seed>.
-        #[arg(long = "config", value_name = "FILE", required = true)]
-        configs: Vec<PathBuf>,
-        /// Seeds, comma-separated.
-        #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
-        seeds: Vec<u64>,
-        /// Runs at a time (default: the number of cores).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Where the runs, the results table and the charts go.
-        #[arg(long, default_value = "runs/sweep")]
-        out: PathBuf,
-        /// Override one value in every config (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// Held-out evaluation episodes per run for the results table.
-        #[arg(long, default_value_t = 50)]
-        eval_episodes: u32,
-        /// Start no run: the results table and charts of the runs finished so far (the
-        /// table names those still to run).
-        #[arg(long)]
-        report_only: bool,
-    },
+    Sweep(crate::sweep::SweepArgs),
     /// Charts of runs (like the paper's Figures 2, 6, 7): evaluation and training success,
     /// return, episode length, reaching / grasping / moving rewards, closest approach;
     /// one curve per config (all but the seed), mean +- std over its runs.
@@ -93,26 +70,8 @@ pub fn run(cli: Cli) -> ExitCode {
         match cli.command {
             Command::Launch(args) => code = crate::launch::launch(&args)?,
             Command::TwoHosts(args) => code = crate::two_hosts::run(&args)?,
-            Command::Sweep {
-                configs,
-                seeds,
-                jobs,
-                out,
-                set,
-                eval_episodes,
-                report_only,
-            } => {
-                let jobs = jobs
-                    .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-                let table = crate::sweep::run(&crate::sweep::SweepArgs {
-                    configs,
-                    seeds,
-                    jobs,
-                    out,
-                    set,
-                    eval_episodes,
-                    report_only,
-                })?;
+            Command::Sweep(args) => {
+                let table = crate::sweep::run(&args)?;
                 print!("{}", std::fs::read_to_string(&table)?);
                 eprintln!("[sweep] results in {}", table.display());
             }

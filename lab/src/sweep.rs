@@ -18,16 +18,39 @@ use std::time::{Duration, Instant};
 /// that training never evaluated on.
 pub const HELD_OUT: u64 = 1000;
 
-/// What `lab sweep` was asked.
+/// What `lab sweep` was asked (its flags).
+#[derive(Debug, clap::Args)]
 pub struct SweepArgs {
+    /// A config file (repeat for several); each run is <out>/<dir>-<name>-s<seed>.
+    #[arg(long = "config", value_name = "FILE", required = true)]
     pub configs: Vec<PathBuf>,
+    /// Seeds, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
     pub seeds: Vec<u64>,
-    pub jobs: usize,
+    /// Runs at a time (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Where the runs, the results table and the charts go.
+    #[arg(long, default_value = "runs/sweep")]
     pub out: PathBuf,
+    /// Override one value in every config (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Held-out evaluation episodes per run for the results table.
+    #[arg(long, default_value_t = 50)]
     pub eval_episodes: u32,
-    /// Train nothing: report the runs finished so far.
+    /// Start no run: the results table and charts of the runs finished so far (the
+    /// table names those still to run).
+    #[arg(long)]
     pub report_only: bool,
+}
+
+impl SweepArgs {
+    /// Runs at a time: --jobs, else the number of cores.
+    fn jobs(&self) -> usize {
+        self.jobs
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    }
 }
 
 /// One run of the sweep.
@@ -76,7 +99,7 @@ fn label(config: &Path) -> String {
 /// Every job, checked before any starts: configs that load, distinct labels, and run
 /// directories that are either new or made from the same config.
 fn plan(a: &SweepArgs) -> anyhow::Result<Vec<Job>> {
-    if a.jobs == 0 {
+    if a.jobs() == 0 {
         return Err(BadInput("--jobs: expected an integer >= 1".into()).into());
     }
     if a.seeds.is_empty() || a.configs.is_empty() {
@@ -236,6 +259,7 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<PathBuf> {
     std::fs::create_dir_all(&a.out)
         .map_err(|e| BadInput(format!("--out {}: cannot create it: {e}", a.out.display())))?;
     let stop = common::signals::termination_flag()?;
+    let at_a_time = a.jobs();
     let total = jobs.len();
     let done_before = jobs.iter().filter(|j| j.state == State::Done).count();
     eprintln!(
@@ -243,7 +267,7 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<PathBuf> {
         a.out.display(),
         jobs.iter().filter(|j| j.state == State::Resume).count(),
         jobs.iter().filter(|j| j.state == State::New).count(),
-        a.jobs
+        at_a_time
     );
     let mut queue: std::collections::VecDeque<usize> = (0..total)
         .filter(|&i| jobs[i].state != State::Done)
@@ -253,7 +277,7 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<PathBuf> {
     let mut last_status = Instant::now();
     let mut forwarded = false;
     while !(queue.is_empty() && running.is_empty()) {
-        while running.len() < a.jobs && !stop.load(Ordering::Relaxed) {
+        while running.len() < at_a_time && !stop.load(Ordering::Relaxed) {
             let Some(i) = queue.pop_front() else { break };
             let child = match start(&jobs[i]) {
                 Ok(child) => child,

@@ -21,7 +21,7 @@ pub fn launch(args: &LaunchArgs) -> anyhow::Result<u8> {
     std::fs::create_dir_all(&plan.run_dir)?;
     common::run_lock::lock(&plan.run_dir)?;
     let lock_fd = common::run_lock::share(&plan.run_dir)?;
-    Ok(supervise::run(&plan, launch_id()?, lock_fd)?.code)
+    supervise::run(&plan, launch_id()?, lock_fd)
 }
 
 /// A fresh identity for this launch: 8 hex digits from the kernel's random source.

@@ -38,11 +38,6 @@ struct Slot {
     process: Option<Process>,
 }
 
-/// How a launch ended: its exit code (0, 1 after a failure, 130 after a signal).
-pub struct Outcome {
-    pub code: u8,
-}
-
 /// A launch in progress.
 struct Launch<'a> {
     plan: &'a Plan,
@@ -191,8 +186,8 @@ fn free_kib(dir: &std::path::Path) -> Option<u64> {
 }
 
 /// Starts the launch of `plan` (the run directory locked, its lock shared as `lock_fd`)
-/// and supervises it to its end.
-pub fn run(plan: &Plan, launch: String, lock_fd: i32) -> anyhow::Result<Outcome> {
+/// and supervises it to its end; its exit code (0, 1 after a failure, 130 after a signal).
+pub fn run(plan: &Plan, launch: String, lock_fd: i32) -> anyhow::Result<u8> {
     let stop = common::signals::termination_flag()?;
     let logs = plan.run_dir.join("logs");
     std::fs::create_dir_all(&logs)?;
@@ -359,14 +354,12 @@ pub fn run(plan: &Plan, launch: String, lock_fd: i32) -> anyhow::Result<Outcome>
     }
     follower.finish();
     summary(plan, interrupted || failed);
-    Ok(Outcome {
-        code: if failed {
-            1
-        } else if interrupted {
-            130
-        } else {
-            0
-        },
+    Ok(if failed {
+        1
+    } else if interrupted {
+        130
+    } else {
+        0
     })
 }
 
