@@ -7,25 +7,17 @@
 # alike, on one core (taskset, the first the process may use); prints one JSON object: the
 # CPU, the median times, the ratios of the medians, and every run.
 #
-# The reference needs the full torch wheel (its Python package imports cuDNN and the rest),
-# so a second venv is created under $EBE_CACHE on first use (~4.7 GB, ~2 min).
+# The reference runs on the full torch wheel (deploy/torch-full.sh).
 # Usage: deploy/bench-update.sh [--steps N] [--repeat R]
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 source "$root/deploy/bench-args.sh"
 bench_args bench-update.sh 1000 "$@"
-cache=${EBE_CACHE:-$HOME/.cache/ebe-ac}
-full=$cache/torch-full-2.13.0
+source "$root/deploy/torch-full.sh"
 anchor=$root/deploy/pytorch_sac_update.py
 
 "$root/deploy/bootstrap.sh" >&2
-if [ ! -f "$full/.complete" ]; then
-  echo "[bench] installing the full torch==2.13.0 for the PyTorch anchor into $full" >&2
-  rm -rf "$full"
-  python3 -m venv "$full"
-  "$full/bin/pip" install --quiet --disable-pip-version-check torch==2.13.0
-  touch "$full/.complete"
-fi
+torch_full_venv
 
 learner=$root/target/release/learner
 core=(taskset -c "$(taskset -pc $$ | sed 's/.*: //; s/[-,].*//')")
