@@ -16,7 +16,7 @@ bench_args bench-mkl-vendor.sh 300 "$@"
 cd "$root"
 bench() { # config [env...]
   local config=$1; shift
-  env "$@" target/release/learner bench-update --config "$config" --steps "$steps" --json
+  env "$@" "${CARGO_TARGET_DIR:-$root/target}/release/learner" bench-update --config "$config" --steps "$steps" --json
 }
 runs=()
 for _ in $(seq "$repeat"); do

@@ -19,7 +19,7 @@ anchor=$root/deploy/pytorch_sac_update.py
 "$root/deploy/bootstrap.sh" >&2
 torch_full_venv
 
-learner=$root/target/release/learner
+learner=${CARGO_TARGET_DIR:-$root/target}/release/learner
 core=(taskset -c "$(taskset -pc $$ | sed 's/.*: //; s/[-,].*//')")
 runs=()
 for _ in $(seq "$repeat"); do

@@ -57,7 +57,7 @@ esac
 
 "$root/deploy/bootstrap.sh" >&2
 cd "$root"
-lab=$root/target/release/lab
+lab=${CARGO_TARGET_DIR:-$root/target}/release/lab
 lift=(sac sac_z diayn diayn_z ebe_ac ebe_ac_eps02 ebe_ac_diayn ebe_ac_wz0 ebe_ac_multi_eps)
 drag=(sac diayn ebe_ac ebe_ac_diayn)
 

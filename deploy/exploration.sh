@@ -39,7 +39,7 @@ fi
 
 "$root/deploy/bootstrap.sh" >&2
 cd "$root"
-bin=${bin:-$root/target/release}
+bin=${bin:-${CARGO_TARGET_DIR:-$root/target}/release}
 [ -x "$bin/lab" ] && [ -x "$bin/learner" ] || { echo "exploration.sh: --bin: expected a directory with the lab and learner binaries, got $bin" >&2; exit 2; }
 committed=docs/results/exploration/runs
 

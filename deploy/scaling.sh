@@ -50,5 +50,5 @@ print("|" + "---|" * len(cols))
 for r in rows:
     print("| " + " | ".join(r[c] for c in cols) + " |")
 PY
-"$root/target/release/lab" plot-scaling "$csv" --out "$root/docs/scaling.png"
+"${CARGO_TARGET_DIR:-$root/target}/release/lab" plot-scaling "$csv" --out "$root/docs/scaling.png"
 cat "$root/docs/scaling.md"

@@ -37,7 +37,7 @@ def python_rate(task_id, steps):
 
 
 def rust_rate(task, steps):
-    out = subprocess.run([str(root / "target/release/actor"), "bench-env", "--task", task,
+    out = subprocess.run([str(Path(os.environ.get("CARGO_TARGET_DIR", root / "target")) / "release/actor"), "bench-env", "--task", task,
                           "--steps", str(steps), "--json"], check=True, capture_output=True, text=True)
     return json.loads(out.stdout)["steps_per_s"]
 

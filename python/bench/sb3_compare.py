@@ -41,6 +41,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 import ebe_ac
 
 root = Path(__file__).resolve().parents[2]
+# Where cargo put the binaries (deploy/bootstrap.sh honours CARGO_TARGET_DIR).
+TARGET = Path(os.environ.get("CARGO_TARGET_DIR", root / "target"))
 TASKS = {
     "pendulum": ("ebe_ac/Pendulum-v0", root / "configs/sb3/pendulum-sac.toml"),
     "pick-and-lift": ("ebe_ac/PickAndLift-v0", root / "configs/learnable/pick-and-lift/sac.toml"),
@@ -353,7 +355,7 @@ def main():
     p.add_argument("--sb3-wall-limit", type=float, metavar="MIN",
                    help="stop SB3's training at the first episode end after MIN minutes (its row then has the env steps it reached)")
     p.add_argument("--cpu", type=int, help="the core to run on (default: the first allowed)")
-    p.add_argument("--learner", default=str(root / "target/release/learner"),
+    p.add_argument("--learner", default=str(TARGET / "release/learner"),
                    help="our learner binary (e.g. a copy, while target/ is rebuilt)")
     p.add_argument("--out", default=str(root / "docs/results/sb3"))
     p.add_argument("--table-only", action="store_true", help="train nothing: the tables and chart of the kept runs")
