@@ -168,7 +168,12 @@ def sb3_run(task, task_id, config, cfg, seed, steps, progress, wall_limit):
     deterministic policy, the wall time and the periodic evaluations."""
     torch.set_num_threads(1)
     algo, net, cur = cfg["algo"], cfg["network"], cfg["curriculum"]
-    assert net["actor_hidden"] == net["critic_hidden"], "SB3's net_arch: one size for both"
+    if net["actor_hidden"] != net["critic_hidden"]:
+        sys.exit(f"sb3_compare.py: {config}: SB3's net_arch takes one size for actor and critic, "
+                 f"got {net['actor_hidden']} and {net['critic_hidden']}")
+    if not isinstance(cur["expert_start_share"], (int, float)):
+        sys.exit(f"sb3_compare.py: {config}: curriculum.expert_start_share: expected a constant "
+                 f"share for SB3's expert starts, got the schedule {cur['expert_start_share']}")
     env = ExpertStarts(gym.make(task_id, config=str(config)), cur["expert_start_share"],
                        cur["expert_start_max_steps"], seed)
     # A time-out is terminal with the time feature (a finite-horizon task), as ours.
