@@ -58,6 +58,12 @@ TASK_RULES = {"reward_offset": 0.0, "success_scale": 1.0, "failure_penalty": 0.0
 STEP_LIMIT = {"pendulum": 200, "pick-and-lift": 100}
 
 
+def fail(message):
+    """Bad input: the message on stderr, exit 2, nothing written."""
+    print(f"sb3_compare.py: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
 def resolved(learner, config, seed):
     """Our config of the run, resolved by `learner check` (bases and defaults included)."""
     out = subprocess.run([str(learner), "check", "--config",
@@ -169,10 +175,10 @@ def sb3_run(task, task_id, config, cfg, seed, steps, progress, wall_limit):
     torch.set_num_threads(1)
     algo, net, cur = cfg["algo"], cfg["network"], cfg["curriculum"]
     if net["actor_hidden"] != net["critic_hidden"]:
-        sys.exit(f"sb3_compare.py: {config}: SB3's net_arch takes one size for actor and critic, "
+        fail(f"{config}: SB3's net_arch takes one size for actor and critic, "
                  f"got {net['actor_hidden']} and {net['critic_hidden']}")
     if not isinstance(cur["expert_start_share"], (int, float)):
-        sys.exit(f"sb3_compare.py: {config}: curriculum.expert_start_share: expected a constant "
+        fail(f"{config}: curriculum.expert_start_share: expected a constant "
                  f"share for SB3's expert starts, got the schedule {cur['expert_start_share']}")
     env = ExpertStarts(gym.make(task_id, config=str(config)), cur["expert_start_share"],
                        cur["expert_start_max_steps"], seed)
@@ -368,11 +374,11 @@ def main():
     try:
         seeds = [int(s) for s in a.seeds.split(",")]
     except ValueError:
-        sys.exit(f"sb3_compare.py: --seeds: expected integers such as 4,5,6, got {a.seeds}")
+        fail(f"--seeds: expected integers such as 4,5,6, got {a.seeds}")
     allowed = os.sched_getaffinity(0)
     cpu = min(allowed) if a.cpu is None else a.cpu
     if cpu not in allowed:
-        sys.exit(f"sb3_compare.py: --cpu: expected one of {sorted(allowed)}, got {cpu}")
+        fail(f"--cpu: expected one of {sorted(allowed)}, got {cpu}")
     os.sched_setaffinity(0, {cpu})
     task_id, config = TASKS[a.task]
     out, runs = Path(a.out), root / "runs/sb3"
