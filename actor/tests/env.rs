@@ -219,10 +219,12 @@ fn released_cube_falls_and_rests_on_the_table() {
 
 #[test]
 fn a_grasp_holds_the_cube() {
-    // At the default 4 solver iterations and at 3 (the faster setting of
-    // docs/measurements.md: 2.3 mm in 2 s against 1.1; at 2 the cube slides 5 mm).
-    for solver_iterations in [4, 3] {
+    // At the default 4 substeps x 4 solver iterations and at the faster settings of
+    // docs/measurements.md: 4 x 3 and 2 x 6 (largest axis 1.3, 2.3 and 2.5 mm in 2 s;
+    // at 4 x 2 the cube slides 5 mm).
+    for (substeps, solver_iterations) in [(4, 4), (4, 3), (2, 6)] {
         let cfg = EnvConfig {
+            substeps,
             solver_iterations,
             ..EnvConfig::default()
         };
