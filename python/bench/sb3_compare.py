@@ -50,12 +50,6 @@ TASKS = {
 HELD_OUT = 50
 # lab sweep's held-out episodes: those of master seed 1000 + the run's seed.
 HELD_OUT_MASTER = 1000
-# The task's own rules, as every evaluation of ours plays them (EnvConfig::task_rules):
-# the paper's reward, no offset and no penalty; Pendulum's limit is 200 steps, the UR3
-# tasks' 100.
-TASK_RULES = {"reward_offset": 0.0, "success_scale": 1.0, "failure_penalty": 0.0,
-              "push_terminates": True}
-STEP_LIMIT = {"pendulum": 200, "pick-and-lift": 100}
 
 
 def fail(message):
@@ -72,9 +66,9 @@ def resolved(learner, config, seed):
     return tomllib.loads(out.stdout)
 
 
-def eval_env(task, task_id, config):
+def eval_env(task_id, config):
     """An env with the run's simulation and action space under the task's own rules."""
-    return gym.make(task_id, config=str(config), max_steps=STEP_LIMIT[task], **TASK_RULES).unwrapped
+    return gym.make(task_id, config=str(config), task_rules=True).unwrapped
 
 
 def play(env, act, seeds):
@@ -192,7 +186,7 @@ def sb3_run(task, task_id, config, cfg, seed, steps, progress, wall_limit):
                    replay_buffer_kwargs={"handle_timeout_termination": not terminal_time_out},
                    seed=seed, device="cpu", expert_starts=env,
                    random_steps=algo["random_steps"])
-    evals = Evaluations(eval_env(task, task_id, config), seed, cfg["train"]["eval_every"],
+    evals = Evaluations(eval_env(task_id, config), seed, cfg["train"]["eval_every"],
                         cfg["train"]["eval_episodes"], progress, wall_limit)
     start = time.perf_counter()
     model.learn(total_timesteps=steps, callback=evals)
@@ -387,7 +381,7 @@ def main():
     sides = ["ours", "sb3"] if a.side == "both" else [a.side]
     for seed in [] if a.table_only else seeds:
         cfg = resolved(a.learner, config, seed)
-        env = eval_env(a.task, task_id, config)
+        env = eval_env(task_id, config)
         held = [ebe_ac._native.eval_seed(HELD_OUT_MASTER + seed, i) for i in range(HELD_OUT)]
         for side in sides:
             if side == "ours":

@@ -28,13 +28,15 @@ class TaskEnv(gym.Env):
     paper's reward, every reward term, success, the failure's kind and the time-out are in
     `info`. An episode ends with success or failure (`terminated`) or at the step limit
     (`truncated`). `reset(seed=s)` starts the episode the Rust env starts from seed s;
-    `reset()` draws the next seed from the env's generator."""
+    `reset()` draws the next seed from the env's generator. `task_rules=True` plays the
+    task's own episode rules and the paper's reward whatever the settings changed, as
+    `learner eval` and every evaluation do."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
-    def __init__(self, task, render_mode=None, config=None, **env):
+    def __init__(self, task, render_mode=None, config=None, task_rules=False, **env):
         sets = [f"env.{key}={_toml(value)}" for key, value in env.items()]
-        self._env = _native.Env(task, config, sets)
+        self._env = _native.Env(task, config, sets, task_rules)
         state, z, action, self.max_steps, self.term_names = self._env.spec()
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (state,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (action,), np.float32)
@@ -79,5 +81,6 @@ class PendulumEnv(TaskEnv):
 
     metadata = {"render_modes": [], "render_fps": 20}
 
-    def __init__(self, render_mode=None, config=None, **env):
-        super().__init__("pendulum", render_mode=render_mode, config=config, **env)
+    def __init__(self, render_mode=None, config=None, task_rules=False, **env):
+        super().__init__("pendulum", render_mode=render_mode, config=config,
+                         task_rules=task_rules, **env)

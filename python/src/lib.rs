@@ -45,13 +45,23 @@ fn outcome(o: Outcome) -> (bool, String, bool) {
 #[pymethods]
 impl Env {
     /// `task`: pick-and-lift, pick-and-drag or pendulum; `config`: a TOML file or None;
-    /// `sets`: overrides such as `env.action_space="cartesian"`.
+    /// `sets`: overrides such as `env.action_space="cartesian"`; `task_rules`: the
+    /// task's own episode rules and the paper's reward, as every evaluation plays them
+    /// (`EnvConfig::task_rules`).
     #[new]
-    #[pyo3(signature = (task, config=None, sets=Vec::new()))]
-    fn new(task: &str, config: Option<std::path::PathBuf>, sets: Vec<String>) -> PyResult<Self> {
+    #[pyo3(signature = (task, config=None, sets=Vec::new(), task_rules=false))]
+    fn new(
+        task: &str,
+        config: Option<std::path::PathBuf>,
+        sets: Vec<String>,
+        task_rules: bool,
+    ) -> PyResult<Self> {
         let mut all = vec![format!("run.task={task:?}")];
         all.extend(sets);
-        let cfg = Config::load(config.as_deref(), &all).map_err(bad)?;
+        let mut cfg = Config::load(config.as_deref(), &all).map_err(bad)?;
+        if task_rules {
+            cfg.env = cfg.env.task_rules(cfg.run.task);
+        }
         let spec = env::spec(cfg.run.task, &cfg.env);
         let inner = match ur3::Ur3Task::of(cfg.run.task) {
             Some(t) => Inner::Ur3 {
