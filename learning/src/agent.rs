@@ -469,7 +469,7 @@ impl SacAgent {
     /// Polyak averaging of the target critics: `theta_bar <- (1 - tau) theta_bar + tau theta`.
     pub fn update_target(&mut self) {
         let tau = self.tau as f32;
-        let online = data(&self.critic.params).to_vec();
+        let online = data(&self.critic.params);
         for (t, o) in data_mut(&mut self.target.params).iter_mut().zip(online) {
             *t += tau * (o - *t);
         }

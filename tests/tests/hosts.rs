@@ -141,6 +141,18 @@ fn two_hosts(flags: &[&str]) {
     assert_eq!(n(&replay, "discarded"), 0, "{replay}");
     let inserted: u64 = tests::u64s(&replay["per_actor_inserted"]).iter().sum();
     assert_eq!(inserted, n(&replay, "inserted"), "{replay}");
+    remove_runs(j["run"].as_str().unwrap());
+}
+
+/// Removes what a passed test's run left in the project's runs/: both hosts' run
+/// directories and the two-hosts log (a failed test keeps them for its message).
+fn remove_runs(id: &str) {
+    let runs = workspace_root().join("runs");
+    std::fs::remove_dir_all(runs.join(id)).ok();
+    std::fs::remove_dir_all(runs.join("host-b").join(id)).ok();
+    // Host b's runs directory too, once no other test's run is in it.
+    std::fs::remove_dir(runs.join("host-b")).ok();
+    std::fs::remove_file(runs.join(format!("{id}.two-hosts.log"))).ok();
 }
 
 #[test]
@@ -261,4 +273,5 @@ fn a_killed_bridge_is_named_on_both_hosts_and_nothing_accounted_is_lost() {
         "each remote episode accounted once: {learner}\n{bridge}"
     );
     assert!(run_a.join("checkpoints/latest").exists());
+    remove_runs(&id);
 }

@@ -85,40 +85,51 @@ pub fn information(
     s: Sampled,
 ) -> Bonus {
     let rows = s.log_n.len();
-    let len = s.u.len();
-    let n = len / rows.max(1);
+    let n = s.u.len() / rows.max(1);
     let (log_keep, log_eps) = ((1.0 - eps).ln() as f32, eps.ln() as f32);
-    // Per entry (one flat loop that vectorizes): (u - mu_s) / sigma_s^2 and log N_s's term.
-    let (mut scaled, mut terms) = (vec![0.0f32; len], vec![0.0f32; len]);
-    for k in 0..len {
-        let inv_std = exp(-log_std[k]);
-        let z = (s.u[k] - mean[k]) * inv_std;
-        scaled[k] = z * inv_std;
-        terms[k] = gaussian_log_density(z, log_std[k]);
+    // Each step one flat loop that vectorizes: per entry (u - mu_s) / sigma_s^2 and
+    // log N_s's term; per row log N_s, then the value of i and its weight.
+    let (mut scaled, mut terms) = (vec![0.0f32; s.u.len()], vec![0.0f32; s.u.len()]);
+    for ((((scaled, term), &u), &mu), &log_sigma) in scaled
+        .iter_mut()
+        .zip(&mut terms)
+        .zip(s.u)
+        .zip(mean)
+        .zip(log_std)
+    {
+        let inv_std = exp(-log_sigma);
+        let z = (u - mu) * inv_std;
+        *scaled = z * inv_std;
+        *term = gaussian_log_density(z, log_sigma);
     }
-    let mut b = Bonus {
-        value: Vec::with_capacity(rows),
-        d_u: Vec::with_capacity(len),
-        d_log_n: Vec::with_capacity(rows),
-    };
-    for (r, row_terms) in terms.chunks(n).enumerate() {
-        let log_n_s: f32 = row_terms.iter().sum();
-        let log_n_z = s.log_n[r];
-        let (weight, value) = match estimator {
-            MiEstimator::Kl => (1.0, log_n_z - log_n_s),
-            MiEstimator::Mixture => {
+    let log_n_s: Vec<f32> = terms.chunks(n).map(|t| t.iter().sum()).collect();
+    let (mut value, mut weight) = (vec![0.0f32; rows], vec![1.0f32; rows]);
+    match estimator {
+        MiEstimator::Kl => {
+            for ((v, &log_n_z), &log_n_s) in value.iter_mut().zip(s.log_n).zip(&log_n_s) {
+                *v = log_n_z - log_n_s;
+            }
+        }
+        MiEstimator::Mixture => {
+            for (((v, w), &log_n_z), &log_n_s) in
+                value.iter_mut().zip(&mut weight).zip(s.log_n).zip(&log_n_s)
+            {
                 let (a, z) = (log_keep + log_n_s, log_eps + log_n_z);
                 let top = a.max(z);
                 let lse = top + ln(exp(a - top) + exp(z - top));
-                (exp(a - lse), log_n_z - lse)
+                *w = exp(a - lse);
+                *v = log_n_z - lse;
             }
-        };
-        b.value.push(value);
-        b.d_log_n.push(weight);
-        b.d_u
-            .extend(scaled[r * n..(r + 1) * n].iter().map(|v| weight * v));
+        }
     }
-    b
+    for (row, w) in scaled.chunks_mut(n).zip(&weight) {
+        row.iter_mut().for_each(|v| *v *= w);
+    }
+    Bonus {
+        value,
+        d_u: scaled,
+        d_log_n: weight,
+    }
 }
 
 /// EBE-AC's information bonus i(s, a) as pi_z's [`PolicyBonus`]: pi_s at inputs `x_s`
