@@ -87,8 +87,8 @@ pub fn information(
     let rows = s.log_n.len();
     let n = s.u.len() / rows.max(1);
     let (log_keep, log_eps) = ((1.0 - eps).ln() as f32, eps.ln() as f32);
-    // Each step one flat loop that vectorizes: per entry (u - mu_s) / sigma_s^2 and
-    // log N_s's term; per row log N_s, then the value of i and its weight.
+    // Flat loops that vectorize: per entry (u - mu_s) / sigma_s^2 and log N_s's term;
+    // per row log N_s, then the value of i and its weight.
     let (mut scaled, mut terms) = (vec![0.0f32; s.u.len()], vec![0.0f32; s.u.len()]);
     for ((((scaled, term), &u), &mu), &log_sigma) in scaled
         .iter_mut()
