@@ -21,6 +21,8 @@ import numpy as np
 import ebe_ac  # noqa: F401  (registers the environments)
 
 root = Path(__file__).resolve().parents[2]
+# Where cargo put the binaries (deploy/bootstrap.sh honours CARGO_TARGET_DIR).
+TARGET = Path(os.environ.get("CARGO_TARGET_DIR", root / "target"))
 
 
 def python_rate(task_id, steps):
@@ -37,7 +39,7 @@ def python_rate(task_id, steps):
 
 
 def rust_rate(task, steps):
-    out = subprocess.run([str(Path(os.environ.get("CARGO_TARGET_DIR", root / "target")) / "release/actor"), "bench-env", "--task", task,
+    out = subprocess.run([str(TARGET / "release/actor"), "bench-env", "--task", task,
                           "--steps", str(steps), "--json"], check=True, capture_output=True, text=True)
     return json.loads(out.stdout)["steps_per_s"]
 

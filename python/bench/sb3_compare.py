@@ -24,7 +24,6 @@ import argparse
 import csv
 import json
 import os
-import platform
 import struct
 import subprocess
 import sys
@@ -271,14 +270,10 @@ def first_at(points, index, threshold):
     return next((p[0] for p in points if p[index] >= threshold), "never")
 
 
-def cpu_name():
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+def cpu_name(learner):
+    """The CPU as our binaries report it in every run (`learner info`: kernels.cpu_model)."""
+    out = subprocess.run([str(learner), "info", "--json"], check=True, capture_output=True, text=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])["kernels"]["cpu_model"]
 
 
 def chart(kept, task, path):
@@ -379,6 +374,7 @@ def main():
     (out / "runs").mkdir(parents=True, exist_ok=True)
     runs.mkdir(parents=True, exist_ok=True)
     sides = ["ours", "sb3"] if a.side == "both" else [a.side]
+    cpu_model = cpu_name(a.learner)
     for seed in [] if a.table_only else seeds:
         cfg = resolved(a.learner, config, seed)
         env = eval_env(task_id, config)
@@ -396,7 +392,7 @@ def main():
                    "env_steps_to_eval_0.5": "" if a.task == "pendulum" else first_at(points, 2, 0.5),
                    "wall_s": round(wall, 1), "held_out_return": round(ret, 1),
                    "env_steps_to_eval_return_-200": first_at(points, 1, -200.0) if a.task == "pendulum" else "",
-                   "cpu": cpu_name()}
+                   "cpu": cpu_model}
             (out / "runs" / f"{a.task}-{side}-s{seed}.json").write_text(
                 json.dumps({"row": row, "points": points}))
             print(json.dumps(row), flush=True)
