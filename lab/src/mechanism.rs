@@ -6,7 +6,7 @@
 //! steps, pi_s's if it acted none). This is where a reader sees whether pi_z explores where
 //! pi_s does not.
 
-use crate::plot::{chart, colours, curves, labels, smooth, Panel, XAxis, RATE};
+use crate::plot::{chart, colours, curves, labels, setting, smooth, Panel, XAxis, RATE};
 use crate::results::RunData;
 use std::path::{Path, PathBuf};
 
@@ -153,7 +153,10 @@ pub fn chart_of(dirs: &[PathBuf], out: &Path, window: usize) -> anyhow::Result<O
     chart(
         &path,
         3000,
-        &format!("EBE-AC's mechanism (mean +- std over seeds; the policy's own episodes; per-update and closest-approach values: moving average over {window})"),
+        &format!(
+            "EBE-AC's mechanism ({}mean +- std over seeds, thin: each seed; the policy's own episodes; per-update and closest-approach values: moving average over {window})",
+            setting(&ebe)
+        ),
         x,
         (&names, &colours),
         &panels,

@@ -479,7 +479,7 @@ pub(crate) fn chart(
 
 /// What every run of the chart shares of the regime, for its title: the action space and
 /// the share of expert-started training episodes (empty where they differ).
-fn setting(groups: &[Group]) -> String {
+pub(crate) fn setting(groups: &[Group]) -> String {
     let runs: Vec<&RunData> = groups.iter().flat_map(|g| &g.runs).collect();
     let same = |f: &dyn Fn(&RunData) -> String| {
         let first = f(runs[0]);
