@@ -374,7 +374,6 @@ def main():
     (out / "runs").mkdir(parents=True, exist_ok=True)
     runs.mkdir(parents=True, exist_ok=True)
     sides = ["ours", "sb3"] if a.side == "both" else [a.side]
-    cpu_model = cpu_name(a.learner)
     for seed in [] if a.table_only else seeds:
         cfg = resolved(a.learner, config, seed)
         env = eval_env(task_id, config)
@@ -392,7 +391,7 @@ def main():
                    "env_steps_to_eval_0.5": "" if a.task == "pendulum" else first_at(points, 2, 0.5),
                    "wall_s": round(wall, 1), "held_out_return": round(ret, 1),
                    "env_steps_to_eval_return_-200": first_at(points, 1, -200.0) if a.task == "pendulum" else "",
-                   "cpu": cpu_model}
+                   "cpu": cpu_name(a.learner)}
             (out / "runs" / f"{a.task}-{side}-s{seed}.json").write_text(
                 json.dumps({"row": row, "points": points}))
             print(json.dumps(row), flush=True)
